@@ -1,0 +1,1 @@
+"""The plain agents as a method: the policy sees the raw state, nothing else."""

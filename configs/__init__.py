@@ -1,0 +1,1 @@
+"""YAML defaults per (method, family), shipped inside metazoo as `metazoo.configs`."""

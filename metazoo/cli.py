@@ -1,0 +1,162 @@
+"""The ``metazoo`` command line. Errors are one line on stderr and a non-zero exit, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+from metazoo import plugins
+from metazoo.config import SECTIONS, to_yaml
+from metazoo.errors import MetazooError
+from metazoo.experiment import Experiment, resolve
+from metazoo.progress import Progress
+
+
+def _experiment_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--method", help="method plugin (default: emerald)")
+    parser.add_argument("--agent", help="agent plugin: ppo or sac (default: sac)")
+    parser.add_argument("--family", help="task family (default: pendulum)")
+    parser.add_argument("--preset", help="budget preset: cpu (minutes) or paper (default: cpu)")
+    parser.add_argument("--seed", type=int, help="seed (default: 0)")
+    parser.add_argument("--config", help="YAML file of experiment/method/agent/family sections")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override one setting, e.g. --set agent.learning_rate=1e-4 (repeatable)")
+
+
+def _resolve(args: argparse.Namespace) -> Experiment:
+    return resolve(method=args.method, agent=args.agent, family=args.family, preset=args.preset,
+                   seed=args.seed, config_file=args.config, overrides=args.overrides)
+
+
+def default_run_dir(exp: Experiment) -> Path:
+    s = exp.settings
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{s.method}-{s.agent}-{s.family}-{s.preset}-s{s.seed}-{stamp}"
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from metazoo.train import Trainer
+
+    progress = Progress(enabled=not args.quiet)
+    if args.resume:
+        if args.method or args.agent or args.family or args.config or args.overrides or args.preset:
+            raise MetazooError("--resume continues a run with its saved config; drop the other options")
+        trainer = Trainer.resume(args.resume, progress)
+    else:
+        exp = _resolve(args)
+        path = Path(args.run_dir) if args.run_dir else default_run_dir(exp)
+        trainer = Trainer.start(exp, path, progress)
+    progress.message(f"[run] {trainer.run_dir.path}")
+    trainer.run()
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from metazoo.train import reevaluate, summary_line
+
+    results = reevaluate(args.run_dir, args.episodes, Progress(enabled=not args.quiet))
+    print(summary_line(results))
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    reg = plugins.registry()
+    print("methods:")
+    agents = reg.names("agent")
+    for name in reg.names("method"):
+        cls = reg.get("method", name)
+        print(f"  {name:12s} agents: {', '.join(cls.agents or agents):12s} {_doc(cls)}")
+    print("agents:")
+    for name in agents:
+        cls = reg.get("agent", name)
+        print(f"  {name:12s} actions: {', '.join(cls.action_kinds):21s} {_doc(cls)}")
+    print("families:")
+    for name in reg.names("task_sampler"):
+        cls = reg.get("task_sampler", name)
+        print(f"  {name:24s} actions: {', '.join(cls.action_kinds):21s} {_doc(cls)}")
+    for kind, label in (("encoder", "encoders"), ("arm", "ARMs")):
+        if reg.names(kind):
+            print(f"{label}:")
+            for name in reg.names(kind):
+                print(f"  {name:12s} {_doc(reg.get(kind, name))}")
+    return 0
+
+
+def _doc(obj: object) -> str:
+    return ((obj.__doc__ or "").strip().splitlines() or [""])[0]
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    for name, info in sorted(plugins.plugin_infos().items()):
+        status = f"FAILED: {info.error}" if info.error else "ok"
+        print(f"{name:16s} {info.version:10s} {info.module:32s} {status}")
+    return 0
+
+
+def cmd_config_show(args: argparse.Namespace) -> int:
+    exp = _resolve(args)
+    if not args.fields:
+        print(to_yaml(exp.to_dict()), end="")
+        return 0
+    models = {"experiment": type(exp.settings), "method": exp.method_cls.config_model,
+              "agent": exp.agent_cls.config_model, "family": exp.family_cls.config_model}
+    values = exp.to_dict()
+    for section in SECTIONS:
+        print(f"{section}:  # {_doc(models[section])}")
+        for key, field in models[section].model_fields.items():
+            print(f"  {key}: {values[section][key]!r}  # {field.description or ''}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="metazoo", description="Meta-RL methods, agents and task families.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    train = sub.add_parser("train", help="train a method on a task family and evaluate it on unseen tasks")
+    _experiment_args(train)
+    train.add_argument("--run-dir", help="where the run is written (default: runs/<method>-<agent>-...)")
+    train.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its latest checkpoint")
+    train.add_argument("--quiet", action="store_true", help="no progress lines")
+    train.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser("evaluate", help="evaluate a saved run again")
+    ev.add_argument("run_dir", help="a run directory written by metazoo train")
+    ev.add_argument("--episodes", type=int, help="episodes per test environment (default: the run's)")
+    ev.add_argument("--quiet", action="store_true", help="no progress lines")
+    ev.set_defaults(func=cmd_evaluate)
+
+    sub.add_parser("list", help="methods, agents, families, encoders and ARMs").set_defaults(func=cmd_list)
+    sub.add_parser("plugins", help="loaded plugins and their versions").set_defaults(func=cmd_plugins)
+
+    config = sub.add_parser("config", help="inspect configurations")
+    config_sub = config.add_subparsers(dest="config_command", required=True)
+    show = config_sub.add_parser("show", help="print the resolved config of an experiment")
+    _experiment_args(show)
+    show.add_argument("--fields", action="store_true", help="every key with its description")
+    show.set_defaults(func=cmd_config_show)
+
+    for entry in plugins.registry().entries["command"].values():
+        entry.obj(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    warnings.filterwarnings("ignore", category=UserWarning, module="stable_baselines3")
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except MetazooError as exc:
+        print(f"metazoo: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("metazoo: interrupted; resume with `metazoo train --resume RUN_DIR`", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

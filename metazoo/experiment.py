@@ -1,0 +1,147 @@
+"""Resolving an experiment: names -> components, YAML layers -> validated configs, in one pass.
+
+Nothing is built or written until every section validated, so bad input leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from metazoo import plugins
+from metazoo.config import (
+    SECTIONS,
+    ComponentConfig,
+    ExperimentSettings,
+    apply_overrides,
+    check_sections,
+    deep_merge,
+    layer_of,
+    read_yaml,
+    validate_section,
+)
+from metazoo.errors import ConfigError, IncompatibleError
+from metazoo.interfaces import ActionKind, Agent, Method, TaskSampler, TaskSets
+
+
+def config_roots() -> list[Path]:
+    """Folders of YAML defaults: metazoo's own ``configs/``, then those plugins registered."""
+    roots = [Path(str(resources.files("metazoo.configs")))]
+    roots += [Path(p) for _, p in plugins.registry().config_roots]
+    return roots
+
+
+@dataclass
+class Experiment:
+    """A validated experiment: settings, component classes and their configs."""
+
+    settings: ExperimentSettings
+    method_cls: type[Method]
+    agent_cls: type[Agent]
+    family_cls: type[TaskSampler]
+    method: ComponentConfig
+    agent: ComponentConfig
+    family: ComponentConfig
+    sources: list[str]
+
+    @property
+    def action_kind(self) -> ActionKind:
+        return choose_action_kind(self.family_cls, self.agent_cls)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "experiment": self.settings.model_dump(mode="json"),
+            "method": self.method.model_dump(mode="json"),
+            "agent": self.agent.model_dump(mode="json"),
+            "family": self.family.model_dump(mode="json"),
+        }
+
+
+def choose_action_kind(family_cls: type[TaskSampler], agent_cls: type[Agent]) -> ActionKind:
+    """The family's first action kind the agent supports (CartPole: discrete for PPO, continuous for SAC)."""
+    for kind in family_cls.action_kinds:
+        if kind in agent_cls.action_kinds:
+            return kind
+    raise IncompatibleError(
+        f"agent {agent_cls.name!r} needs {' or '.join(agent_cls.action_kinds)} actions, but family "
+        f"{family_cls.name!r} offers only {' and '.join(family_cls.action_kinds)}; pick another agent or family"
+    )
+
+
+def defaults_layers(method: str, agent: str, family: str, preset: str) -> tuple[dict[str, Any], list[str]]:
+    """The merged YAML defaults for (method, agent, family, preset) and the files they came from."""
+    merged: dict[str, Any] = {}
+    sources: list[str] = []
+    presets_seen: set[str] = set()
+    for root in config_roots():
+        for path in (root / "families" / f"{family}.yaml", root / method / f"{family}.yaml"):
+            if path.is_file():
+                data = read_yaml(path)
+                presets_seen |= set(data.get("presets") or {})
+                merged = deep_merge(merged, layer_of(data, agent=agent, preset=preset, source=str(path)))
+                sources.append(str(path))
+    if presets_seen and preset not in presets_seen:
+        raise ConfigError(
+            f"unknown preset {preset!r} for {method} on {family}; valid presets: {', '.join(sorted(presets_seen))}"
+        )
+    return merged, sources
+
+
+def resolve(
+    *,
+    method: str | None = None,
+    agent: str | None = None,
+    family: str | None = None,
+    preset: str | None = None,
+    seed: int | None = None,
+    config_file: str | Path | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+) -> Experiment:
+    """Validate an experiment. Explicit arguments beat the config file, which beats the defaults."""
+    user: dict[str, Any] = {}
+    if config_file is not None:
+        user = read_yaml(Path(config_file))
+        check_sections(user, str(config_file))
+    user = apply_overrides(user, overrides)
+    chosen = dict(user.get("experiment") or {})
+    for key, value in (("method", method), ("agent", agent), ("family", family), ("preset", preset),
+                       ("seed", seed)):
+        if value is not None:
+            chosen[key] = value
+    head = validate_section("experiment", ExperimentSettings, chosen)
+    registry = plugins.registry()
+    method_cls = registry.get("method", head.method)
+    agent_cls = registry.get("agent", head.agent)
+    family_cls = registry.get("task_sampler", head.family)
+    if method_cls.agents is not None and agent_cls.name not in method_cls.agents:
+        raise IncompatibleError(
+            f"method {method_cls.name!r} works with agents {', '.join(method_cls.agents)}, not {agent_cls.name!r}"
+        )
+    choose_action_kind(family_cls, agent_cls)
+    defaults, sources = defaults_layers(head.method, head.agent, head.family, head.preset)
+    data = deep_merge(defaults, {k: v for k, v in user.items() if k in SECTIONS})
+    data["experiment"] = deep_merge(data.get("experiment") or {}, chosen)
+    settings = validate_section("experiment", ExperimentSettings, data.get("experiment"))
+    return Experiment(
+        settings=settings,  # type: ignore[arg-type]
+        method_cls=method_cls,
+        agent_cls=agent_cls,
+        family_cls=family_cls,
+        method=validate_section("method", method_cls.config_model, data.get("method")),  # type: ignore[arg-type]
+        agent=validate_section("agent", agent_cls.config_model, data.get("agent")),  # type: ignore[arg-type]
+        family=validate_section("family", family_cls.config_model, data.get("family")),  # type: ignore[arg-type]
+        sources=sources + ([str(config_file)] if config_file else []),
+    )
+
+
+def task_set_hashes(sets: TaskSets) -> dict[str, str]:
+    """A short stable hash of every task set, recorded in each run."""
+    out = {}
+    for regime, dists in sets.items():
+        payload = json.dumps([d.model_dump(mode="json") for d in dists], sort_keys=True)
+        out[regime] = hashlib.sha256(payload.encode()).hexdigest()[:16]
+    return out

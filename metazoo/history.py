@@ -1,0 +1,111 @@
+"""The one history mechanism every method shares (DESIGN §7).
+
+Two halves:
+
+- ``HistoryBuffer``: per-env ring buffers of the last H transitions (s, a, r, s') for a vector env,
+  used online. Windows come out chronological, valid rows first, zero rows after, with a mask.
+- ``window_indices``: the same windows built at sample time from transitions stored once in flat
+  arrays (offline datasets, replay buffers), so memory per transition does not grow with H.
+
+Both hold past transitions only: the window that goes with the transition at step t ends at t-1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from metazoo.interfaces import EnvSpec
+
+
+def encode_actions(actions: np.ndarray, spec: EnvSpec) -> np.ndarray:
+    """Actions as float rows: one-hot for discrete spaces, as they are for continuous ones."""
+    actions = np.asarray(actions)
+    if spec.action_kind == "discrete":
+        return np.eye(spec.action_dim, dtype=np.float32)[actions.reshape(-1).astype(np.int64)]
+    return actions.reshape(len(actions), spec.action_dim).astype(np.float32)
+
+
+def transition_rows(
+    obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray, spec: EnvSpec
+) -> np.ndarray:
+    """Rows ``[s, a, r, s']`` of width ``spec.transition_dim``."""
+    n = len(obs)
+    return np.concatenate(
+        [
+            np.asarray(obs, dtype=np.float32).reshape(n, -1),
+            encode_actions(actions, spec),
+            np.asarray(rewards, dtype=np.float32).reshape(n, 1),
+            np.asarray(next_obs, dtype=np.float32).reshape(n, -1),
+        ],
+        axis=1,
+    )
+
+
+class HistoryBuffer:
+    """Ring buffers of the last ``length`` transitions, one per env of a vector env."""
+
+    def __init__(self, num_envs: int, length: int, spec: EnvSpec) -> None:
+        if length < 1:
+            raise ValueError("a history holds at least one transition")
+        self.spec = spec
+        self.length = length
+        self.rows = np.zeros((num_envs, length, spec.transition_dim), dtype=np.float32)
+        self.count = np.zeros(num_envs, dtype=np.int64)
+        self.head = np.zeros(num_envs, dtype=np.int64)
+
+    @property
+    def num_envs(self) -> int:
+        return len(self.rows)
+
+    def reset(self, envs: np.ndarray | None = None) -> None:
+        """Empty the histories of ``envs`` (a boolean mask or indices; all envs if None)."""
+        idx = slice(None) if envs is None else envs
+        self.rows[idx] = 0.0
+        self.count[idx] = 0
+        self.head[idx] = 0
+
+    def push(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray) -> None:
+        """Append one transition to every env's history."""
+        rows = transition_rows(obs, actions, rewards, next_obs, self.spec)
+        envs = np.arange(self.num_envs)
+        self.rows[envs, self.head] = rows
+        self.head = (self.head + 1) % self.length
+        self.count = np.minimum(self.count + 1, self.length)
+
+    def window(self) -> tuple[np.ndarray, np.ndarray]:
+        """(num_envs, H, D) chronological windows, valid rows first, and their (num_envs, H) masks."""
+        start = (self.head - self.count) % self.length
+        order = (start[:, None] + np.arange(self.length)[None, :]) % self.length
+        window = np.take_along_axis(self.rows, order[:, :, None], axis=1)
+        mask = (np.arange(self.length)[None, :] < self.count[:, None]).astype(np.float32)
+        return window * mask[:, :, None], mask
+
+    def tensors(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
+        window, mask = self.window()
+        return torch.as_tensor(window, device=device), torch.as_tensor(mask, device=device)
+
+
+def window_indices(index: np.ndarray, start: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the (at most ``length``) transitions before each ``index``, back to ``start``.
+
+    ``index[i]`` is a transition's position in a flat store and ``start[i]`` the position where its
+    history began (its episode or trial). Returns ``(idx, mask)`` of shape (B, length): rows are
+    chronological, valid rows first; invalid slots point at ``index`` itself and are masked out.
+    """
+    index = np.asarray(index, dtype=np.int64)
+    start = np.asarray(start, dtype=np.int64)
+    count = np.minimum(index - start, length)
+    first = index - count
+    idx = first[:, None] + np.arange(length)[None, :]
+    mask = np.arange(length)[None, :] < count[:, None]
+    idx = np.where(mask, idx, index[:, None])
+    return idx, mask.astype(np.float32)
+
+
+def gather_windows(rows: np.ndarray, index: np.ndarray, start: np.ndarray, length: int) -> tuple[
+    np.ndarray, np.ndarray
+]:
+    """Windows of ``rows`` (a flat (N, D) store) for the transitions at ``index``; zeros where masked."""
+    idx, mask = window_indices(index, start, length)
+    return rows[idx] * mask[:, :, None], mask

@@ -1,0 +1,261 @@
+"""What ``metazoo train`` does (DESIGN §6): pretrain, learn the policy, evaluate, checkpoint, report.
+
+    exp = experiment.resolve(method="emerald", agent="sac", family="pendulum", preset="cpu")
+    results = Trainer(exp, RunDir.create(...)).run()      # or Trainer.resume(RunDir.open(path))
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import set_random_seed
+
+from metazoo.config import to_yaml
+from metazoo.envs import make_vec_env, spec_of
+from metazoo.errors import ConfigError, RunDirError, TrainingDivergedError
+from metazoo.evaluate import evaluate
+from metazoo.experiment import Experiment, resolve, task_set_hashes
+from metazoo.interfaces import Agent, AgentInfo, Method, PretrainContext, TaskSampler, TaskSets
+from metazoo.plugins import plugin_infos, registry
+from metazoo.progress import Progress
+from metazoo.rundir import RunDir, command_line, git_commit, versions, write_json
+
+METHOD_STATE = "method.pt"
+
+
+def seed_everything(seed: int, threads: int) -> None:
+    torch.set_num_threads(threads)
+    set_random_seed(seed)
+    random.seed(seed)
+    np.random.seed(seed)
+
+
+def provenance(exp: Experiment, sets: TaskSets) -> dict[str, Any]:
+    reg = registry()
+    used = {
+        "method": reg.provenance("method", exp.method_cls.name),
+        "agent": reg.provenance("agent", exp.agent_cls.name),
+        "family": reg.provenance("task_sampler", exp.family_cls.name),
+    }
+    return {
+        "command": command_line(),
+        "seed": exp.settings.seed,
+        "preset": exp.settings.preset,
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "components": used,
+        "plugins": {name: info.version for name, info in plugin_infos().items() if info.error is None},
+        "task_sets": task_set_hashes(sets),
+        "config_sources": exp.sources,
+    }
+
+
+def summary_line(results: dict[str, Any]) -> str:
+    key = "success" if results.get("metric") == "success" else "mean"
+    return "  ".join(f"{regime} {r[key]:.3g}" + ("" if key == "success" else f"±{r['std']:.3g}")
+                     for regime, r in results["regimes"].items())
+
+
+class _Loop(BaseCallback):
+    """Periodic evaluation, checkpoints, progress and a finite-weights guard during ``agent.learn``."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        super().__init__()
+        self.trainer = trainer
+        s = trainer.exp.settings
+        start = trainer.agent.num_timesteps
+        self.next_eval = (start // s.eval_every + 1) * s.eval_every
+        self.next_checkpoint = (start // s.checkpoint_every + 1) * s.checkpoint_every
+        self.recent: list[float] = []
+
+    def _on_step(self) -> bool:
+        t = self.trainer
+        s = t.exp.settings
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.recent = (self.recent + [float(info["episode"]["r"])])[-20:]
+        steps = self.num_timesteps
+        if steps >= self.next_eval:
+            self.next_eval += s.eval_every
+            results = t.evaluate()
+            t.log_eval(steps, results)
+            for regime, r in results.items():
+                self.logger.record(f"eval/{regime}", r["mean"])
+        if steps >= self.next_checkpoint:
+            self.next_checkpoint += s.checkpoint_every
+            t.checkpoint()
+        figures: dict[str, float] = {}
+        if self.recent:
+            figures["train_return"] = float(np.mean(self.recent))
+        t.progress.update("policy", steps, **figures)
+        return True
+
+
+class Trainer:
+    """One run: builds the components of ``exp`` and drives them, writing into ``run``."""
+
+    def __init__(self, exp: Experiment, run: RunDir, progress: Progress | None = None) -> None:
+        self.exp = exp
+        self.run_dir = run
+        self.progress = progress or Progress()
+        s = exp.settings
+        seed_everything(s.seed, s.torch_threads)
+        self.sampler: TaskSampler = exp.family_cls(exp.family, seed=s.seed)
+        self.sets = self.sampler.task_sets()
+        self.action_kind = exp.action_kind
+        self.spec = spec_of(self.sampler, self.action_kind)
+        self.method: Method = exp.method_cls(exp.method, spec=self.spec, seed=s.seed)
+        self.offline_steps = 0
+        self.agent: Agent | None = None  # type: ignore[assignment]
+
+    # --- construction -------------------------------------------------------------------------
+    @classmethod
+    def start(cls, exp: Experiment, path: str | Path, progress: Progress | None = None) -> Trainer:
+        """A new run in ``path`` (created only now, after every check passed)."""
+        sampler = exp.family_cls(exp.family, seed=exp.settings.seed)
+        run = RunDir.create(path, to_yaml(exp.to_dict()), provenance(exp, sampler.task_sets()))
+        return cls(exp, run, progress)
+
+    @classmethod
+    def resume(cls, path: str | Path, progress: Progress | None = None) -> Trainer:
+        """The run in ``path``, continued from its latest checkpoint (or from scratch if it has none)."""
+        run = RunDir.open(path)
+        exp = resolve(config_file=run.config_path)
+        return cls(exp, run, progress)
+
+    def _build_agent(self) -> Agent:
+        s = self.exp.settings
+        n_envs = int(getattr(self.exp.agent, "n_envs", 1))
+        venv = make_vec_env(self.sampler, self.sets["train"], n_envs=n_envs, action_kind=self.action_kind,
+                            episodes_per_trial=self.method.episodes_per_trial, seed=s.seed)
+        venv = self.method.wrap_env(venv, training=True)
+        extra = self.method.agent_kwargs(AgentInfo.of(self.exp.agent_cls))
+        return self.exp.agent_cls(
+            self.exp.agent, venv, seed=s.seed, policy_kwargs=extra.get("policy_kwargs"),
+            algo_kwargs=extra.get("algo_kwargs"), logdir=str(self.run_dir.tensorboard),
+        )
+
+    def _restore(self) -> bool:
+        """Load the latest checkpoint, if any. Returns whether one was loaded."""
+        latest = self.run_dir.latest_checkpoint()
+        if latest is None:
+            return False
+        path, state = latest
+        try:
+            method_state = torch.load(path / METHOD_STATE, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise RunDirError(f"checkpoint {path} cannot be read ({type(exc).__name__}); the run is corrupt") from None
+        self.method.load_state_dict(method_state)
+        self.offline_steps = int(state["offline_steps"])
+        self.agent = self._build_agent()
+        if state.get("agent_saved"):
+            self.agent.load(str(path))
+        self.run_dir.truncate_metrics(int(state["metrics_lines"]))
+        return True
+
+    # --- phases -------------------------------------------------------------------------------
+    @property
+    def policy_budget(self) -> int:
+        return self.exp.settings.total_steps - self.offline_steps
+
+    def pretrain(self) -> None:
+        s = self.exp.settings
+        ctx = PretrainContext(self.sampler, self.sets["train"], budget=s.total_steps, seed=s.seed,
+                              progress=self.progress, log=self.run_dir.log)
+        self.offline_steps = self.method.pretrain(ctx)
+        if self.policy_budget <= 0:
+            raise ConfigError(
+                f"experiment.total_steps={s.total_steps} leaves no policy steps after {self.offline_steps} "
+                "offline transitions; raise experiment.total_steps or lower the method's offline budget"
+            )
+        self.run_dir.log({"phase": "pretrain", "offline_steps": self.offline_steps})
+
+    def evaluate(self, episodes: int | None = None) -> dict[str, Any]:
+        s = self.exp.settings
+        return evaluate(self.agent, self.method, self.sampler, self.sets, action_kind=self.action_kind,
+                        episodes=episodes or s.eval_episodes, seed=s.seed + 10_000)
+
+    def log_eval(self, steps: int, results: dict[str, Any]) -> None:
+        record = {"phase": "eval", "policy_steps": steps, "env_steps": steps + self.offline_steps}
+        for regime, r in results.items():
+            record[f"{regime}/mean"] = r["mean"]
+            record[f"{regime}/std"] = r["std"]
+            if "success" in r:
+                record[f"{regime}/success"] = r["success"]
+        self.run_dir.log(record)
+        shown = {k.split("/")[0]: v for k, v in record.items() if k.endswith("/mean")}
+        self.progress.message(f"[eval] {steps} policy steps: " + "  ".join(f"{k} {v:.4g}" for k, v in shown.items()))
+
+    def checkpoint(self) -> None:
+        assert self.agent is not None
+        self._check_finite()
+        steps = self.agent.num_timesteps
+        path = self.run_dir.new_checkpoint(steps)
+        torch.save(self.method.state_dict(), path / METHOD_STATE)
+        self.agent.save(str(path))
+        self.run_dir.commit_checkpoint(path, {
+            "policy_steps": steps, "offline_steps": self.offline_steps, "agent_saved": True,
+            "metrics_lines": self.run_dir.metrics_line_count(), "time": time.time(),
+        })
+
+    def _check_finite(self) -> None:
+        model = getattr(self.agent, "model", None)
+        params = model.policy.parameters() if model is not None else []
+        if any(not torch.isfinite(p).all() for p in params):
+            raise TrainingDivergedError(
+                f"agent weights became NaN or infinite after {self.agent.num_timesteps} policy steps; the last "
+                f"good checkpoint in {self.run_dir.checkpoints} is kept; lower agent.learning_rate"
+            )
+
+    def run(self) -> dict[str, Any]:
+        started = time.monotonic()
+        if not self._restore():
+            self.pretrain()
+            self.agent = self._build_agent()
+            self.checkpoint()
+        remaining = self.policy_budget - self.agent.num_timesteps
+        self.progress.start("policy", total=self.policy_budget, done=self.agent.num_timesteps)
+        if remaining > 0:
+            self.agent.learn(remaining, [*self.method.callbacks(), _Loop(self)])
+        self.progress.finish("policy")
+        self.checkpoint()
+        results = self.results(self.evaluate(), time.monotonic() - started)
+        write_json(self.run_dir.results_path, results)
+        self.progress.message(f"[done] {self.run_dir.path}: {summary_line(results)}")
+        return results
+
+    def results(self, regimes: dict[str, Any], wall_time: float) -> dict[str, Any]:
+        s = self.exp.settings
+        policy_steps = self.agent.num_timesteps
+        return {
+            "method": self.exp.method_cls.name, "agent": self.exp.agent_cls.name,
+            "family": self.exp.family_cls.name, "preset": s.preset, "seed": s.seed,
+            "metric": self.sampler.metric,
+            "env_steps": {"offline": self.offline_steps, "policy": policy_steps,
+                          "total": self.offline_steps + policy_steps},
+            "eval_episodes": s.eval_episodes,
+            "regimes": regimes,
+            "wall_time_s": round(wall_time, 1),
+        }
+
+
+def reevaluate(path: str | Path, episodes: int | None = None, progress: Progress | None = None) -> dict[str, Any]:
+    """Evaluate the latest checkpoint of a saved run again; written to ``evaluation.json``."""
+    trainer = Trainer.resume(path, progress)
+    if not trainer._restore():
+        raise RunDirError(f"{path} has no checkpoint to evaluate; train it first")
+    started = time.monotonic()
+    results = trainer.results(trainer.evaluate(episodes), time.monotonic() - started)
+    from metazoo.rundir import write_json
+
+    write_json(trainer.run_dir.path / "evaluation.json", results)
+    return results
+
+
+__all__ = ["Trainer", "reevaluate", "summary_line"]

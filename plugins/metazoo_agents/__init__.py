@@ -1,0 +1,1 @@
+"""PPO and SAC agents on stable-baselines3."""

@@ -1,0 +1,1 @@
+"""Classic-control task families: CartPole and Pendulum with varied dynamics (paper Table 12)."""

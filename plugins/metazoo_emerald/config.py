@@ -1,0 +1,45 @@
+"""EMERALD's config. Defaults: the paper's Tables 10 and 11 (Pendulum column); `configs/` sets the
+other families' values and the budgets of the `paper` and `cpu` presets."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from metazoo.config import ComponentConfig
+
+
+class EmeraldConfig(ComponentConfig):
+    """The ARM (psi, tau, rho, phi), its offline training, and what the policy sees."""
+
+    latent_dim: int = Field(2, gt=0, description="Size of the abstract state x (Table 10 'Latent Dim').")
+    context_dim: int = Field(12, gt=0, description="Size of the task embedding z (Table 10 'Context Dim').")
+    hidden_dim: int = Field(32, gt=0, description="Hidden size of psi, tau and the LSTM (Table 10).")
+    reward_hidden_dim: int = Field(8, gt=0, description="Hidden size of rho (Table 10 'Hidden Dim rho').")
+    psi_layers: int = Field(3, gt=0, description="Hidden layers of psi (the released code uses 3).")
+    tau_layers: int = Field(3, gt=0, description="Hidden layers of tau (a 'deep MLP', App. G).")
+    history_length: int = Field(100, gt=0, description="H, past transitions phi sees (Table 11).")
+    learning_rate: float = Field(1e-4, gt=0, description="ARM Adam learning rate (Table 10).")
+    weight_decay: float = Field(1e-5, ge=0, description="ARM weight decay (Table 10).")
+    transition_weight: float = Field(1.0, ge=0, description="Weight of the latent transition loss (Table 11).")
+    reward_weight: float = Field(1.0, ge=0, description="Weight of the reward loss (Table 11).")
+    beta: float = Field(0.01, ge=0, description="Weight of the regulariser (Table 11 'Regularization').")
+    c_d: float = Field(0.1, gt=0, description="C_d of the regulariser (unspecified in the paper; 0.1 in the code).")
+    offline_steps: int = Field(50_000, gt=0, description="Random-policy transitions for ARM training "
+                               "(App. M); deducted from the total budget.")
+    offline_tasks: int = Field(11, gt=0, description="Training tasks the offline data is split over "
+                               "(Table 10 '# Envs').")
+    epochs: int = Field(3000, gt=0, description="Passes over the offline data (Table 11 'Train Epochs').")
+    batch_size: int = Field(256, gt=0, description="ARM minibatch size (Table 11).")
+    max_minutes: float = Field(0.0, ge=0, description="Stop ARM training after this many minutes (0: no limit).")
+    task_aware: bool = Field(True, description="False gives the task-agnostic ablation of Fig. 5 (z = 0).")
+    train_encoder: bool = Field(True, description="Train phi jointly (paper); False detaches z as the "
+                                "released code does, leaving phi random.")
+    regulariser: Literal["pairwise", "frobenius"] = Field(
+        "pairwise", description="'pairwise': mean of exp(-C_d ||psi(s+)-psi(s-)||^2) over random pairs "
+        "(paper); 'frobenius': exp(-C_d ||X+ - X-||_F) over the batch (released code).")
+    mix_tasks: bool = Field(True, description="Batches mix tasks (True) or walk tasks one after another "
+                            "(False, the released code).")
+    episodes_per_trial: int = Field(1, gt=0, description="Episodes per task trial; phi's history resets "
+                                    "at every trial (Algorithm 2 resets per episode).")

@@ -1,0 +1,107 @@
+"""EMERALD's networks: the LSTM task encoder phi and the ARM (psi, tau, rho)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+from pydantic import Field
+from torch import nn
+
+from metazoo.config import ComponentConfig
+from metazoo.interfaces import ARM, Encoder, EnvSpec
+from metazoo_emerald.config import EmeraldConfig
+
+
+def mlp(sizes: list[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(activation())
+    return nn.Sequential(*layers)
+
+
+class LSTMEncoderConfig(ComponentConfig):
+    """An LSTM over the window, its last valid hidden state mapped linearly to z."""
+
+    hidden_dim: int = Field(32, gt=0, description="LSTM hidden size.")
+    output_dim: int = Field(12, gt=0, description="Size of z.")
+
+
+class LSTMEncoder(Encoder):
+    """LSTM task encoder: z = W h_T, h_T the hidden state after the last valid transition."""
+
+    name = "lstm"
+    config_model = LSTMEncoderConfig
+
+    def __init__(self, config: LSTMEncoderConfig, *, input_dim: int) -> None:
+        super().__init__(config, input_dim=input_dim)
+        self.lstm = nn.LSTM(input_dim, config.hidden_dim, batch_first=True)
+        self.head = nn.Linear(config.hidden_dim, config.output_dim)
+
+    @property
+    def output_dim(self) -> int:
+        return self.config.output_dim
+
+    def forward(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        lengths = mask.sum(dim=1).long()
+        # An empty history is read as a single zero row, so z is defined from the first step on.
+        packed = nn.utils.rnn.pack_padded_sequence(
+            window, lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False
+        )
+        _, (h, _) = self.lstm(packed)
+        return self.head(h[-1])
+
+
+class EmeraldARM(ARM):
+    """psi(s, z) with a linear skip from s, residual tau(x, a), reward head rho(x, a), and phi."""
+
+    name = "emerald"
+    config_model = EmeraldConfig
+
+    def __init__(self, config: EmeraldConfig, *, spec: EnvSpec, encoder: Encoder | None = None) -> None:
+        super().__init__(config, spec=spec)
+        c = config
+        self.phi = encoder or LSTMEncoder(
+            LSTMEncoderConfig(hidden_dim=c.hidden_dim, output_dim=c.context_dim), input_dim=spec.transition_dim
+        )
+        z_dim = self.phi.output_dim
+        self.psi_body = mlp([spec.obs_dim + z_dim] + [c.hidden_dim] * c.psi_layers + [c.latent_dim])
+        self.psi_skip = nn.Linear(spec.obs_dim, c.latent_dim)
+        self.tau = mlp([c.latent_dim + spec.action_dim] + [c.hidden_dim] * c.tau_layers + [c.latent_dim])
+        self.rho = mlp([c.latent_dim + spec.action_dim, c.reward_hidden_dim, c.reward_hidden_dim, 1])
+
+    @property
+    def output_dim(self) -> int:
+        return self.config.latent_dim
+
+    def task_embedding(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if not self.config.task_aware:
+            return window.new_zeros(len(window), self.phi.output_dim)
+        z = self.phi(window, mask)
+        return z if self.config.train_encoder else z.detach()
+
+    def psi(self, obs: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        return self.psi_body(torch.cat([obs, z], dim=-1)) + self.psi_skip(obs)
+
+    def represent(self, obs: torch.Tensor, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return self.psi(obs, self.task_embedding(window, mask))
+
+    def losses(self, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        c = self.config
+        z = self.task_embedding(batch["window"], batch["mask"])
+        x = self.psi(batch["obs"], z)
+        x_next = self.psi(batch["next_obs"], z)
+        xa = torch.cat([x, batch["actions"]], dim=-1)
+        transition = ((x_next - (x + self.tau(xa))) ** 2).sum(dim=-1).mean()
+        reward = ((batch["rewards"].reshape(-1) - self.rho(xa).reshape(-1)) ** 2).mean()
+        # Random pairs (s+, s-): the same batch, shuffled, each pair encoded under s+'s z.
+        perm = torch.randperm(len(x))
+        x_other = self.psi(batch["obs"][perm], z)
+        if c.regulariser == "pairwise":
+            regulariser = torch.exp(-c.c_d * ((x - x_other) ** 2).sum(dim=-1)).mean()
+        else:
+            regulariser = torch.exp(-c.c_d * torch.linalg.norm(x - x_other))
+        total = c.transition_weight * transition + c.reward_weight * reward + c.beta * regulariser
+        return {"total": total, "transition": transition, "reward": reward, "regulariser": regulariser}
