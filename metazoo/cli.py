@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 import warnings
@@ -112,6 +113,22 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Core modules that add their own subcommand through ``add_parser(subparsers)``. They keep heavy
+#: imports inside their handlers, so that ``metazoo --help`` stays fast.
+CORE_COMMAND_MODULES = ("metazoo.tune", "metazoo.bench", "metazoo.report")
+
+
+def _add_core_commands(sub: argparse._SubParsersAction) -> None:
+    for name in CORE_COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        module.add_parser(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="metazoo", description="Meta-RL methods, agents and task families.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -139,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--fields", action="store_true", help="every key with its description")
     show.set_defaults(func=cmd_config_show)
 
+    _add_core_commands(sub)
     for entry in plugins.registry().entries["command"].values():
         entry.obj(sub)
     return parser

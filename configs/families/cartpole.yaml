@@ -7,4 +7,6 @@ presets:
   paper:
     experiment: {total_steps: 500000, eval_every: 25000, checkpoint_every: 25000, eval_episodes: 10}
   cpu:
+    agents:
+      sac: {buffer_size: 50000}
     experiment: {total_steps: 30000, eval_every: 10000, checkpoint_every: 5000, eval_episodes: 10}

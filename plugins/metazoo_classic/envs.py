@@ -15,6 +15,8 @@ class VariedCartPole(CartPoleEnv, TaskEnv):
 
     With ``action_kind="continuous"`` the action is a force in [-1, 1] times the task's push force,
     so that SAC runs on it; the discrete action is gymnasium's {0: left, 1: right} at full force.
+    Constants, bounds, observation and start states are gymnasium's; the step integrates the
+    classic cart-pole equations (Barto et al., 1983) with the force the action asks for.
     """
 
     def __init__(self, action_kind: ActionKind = "discrete", failure_reward: float = 0.0) -> None:
@@ -34,17 +36,28 @@ class VariedCartPole(CartPoleEnv, TaskEnv):
         self.polemass_length = self.masspole * self.length
         self.task = task
 
-    def step(self, action):
+    def force_of(self, action) -> float:
         if self.action_kind == "continuous":
-            a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-            self.force_mag = abs(a) * self.push_force
-            obs, reward, terminated, truncated, info = super().step(1 if a >= 0 else 0)
-        else:
-            self.force_mag = self.push_force
-            obs, reward, terminated, truncated, info = super().step(int(action))
-        if terminated:
-            reward = self.failure_reward
-        return obs, float(reward), terminated, truncated, info
+            return float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)) * self.push_force
+        return self.push_force if int(action) == 1 else -self.push_force
+
+    def step(self, action):
+        x, x_dot, theta, theta_dot = self.state
+        force = self.force_of(action)
+        cos, sin = np.cos(theta), np.sin(theta)
+        temp = (force + self.polemass_length * theta_dot**2 * sin) / self.total_mass
+        theta_acc = (self.gravity * sin - cos * temp) / (
+            self.length * (4.0 / 3.0 - self.masspole * cos**2 / self.total_mass)
+        )
+        x_acc = temp - self.polemass_length * theta_acc * cos / self.total_mass
+        x, x_dot = x + self.tau * x_dot, x_dot + self.tau * x_acc
+        theta, theta_dot = theta + self.tau * theta_dot, theta_dot + self.tau * theta_acc
+        self.state = np.array([x, x_dot, theta, theta_dot], dtype=np.float64)
+        terminated = bool(abs(x) > self.x_threshold or abs(theta) > self.theta_threshold_radians)
+        reward = self.failure_reward if terminated else 1.0
+        if self.render_mode == "human":
+            self.render()
+        return np.array(self.state, dtype=np.float32), float(reward), terminated, False, {}
 
 
 class VariedPendulum(PendulumEnv, TaskEnv):

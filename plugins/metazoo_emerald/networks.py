@@ -45,13 +45,11 @@ class LSTMEncoder(Encoder):
         return self.config.output_dim
 
     def forward(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        lengths = mask.sum(dim=1).long()
-        # An empty history is read as a single zero row, so z is defined from the first step on.
-        packed = nn.utils.rnn.pack_padded_sequence(
-            window, lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False
-        )
-        _, (h, _) = self.lstm(packed)
-        return self.head(h[-1])
+        # Windows are right-padded, so the output at the last valid row is exactly the state after the
+        # valid prefix; an empty history reads as a single zero row, so z is defined from the first step on.
+        last = (mask.sum(dim=1).long() - 1).clamp(min=0)
+        out, _ = self.lstm(window)
+        return self.head(out[torch.arange(len(out)), last])
 
 
 class EmeraldARM(ARM):

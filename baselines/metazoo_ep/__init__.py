@@ -1,0 +1,1 @@
+"""The PPO-EP baseline."""

@@ -1,0 +1,1 @@
+"""The RMF-RL baseline."""

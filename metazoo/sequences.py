@@ -1,0 +1,142 @@
+"""Windowed observations for methods whose networks read the history themselves.
+
+Methods trained end to end by the RL loss (PEARL, RMF-RL, RNN-HN, Stacked, ...) let the policy see the
+state *and* the window of past transitions. ``WindowObservation`` writes both into one flat vector::
+
+    [ s (obs_dim) | window (H x row_dim, chronological, valid rows first) | mask (H) ]
+
+and ``WindowLayout.split`` takes it apart again inside a features extractor. For off-policy agents,
+``WindowReplayBuffer`` stores each transition once, with the length of its window, and rebuilds the
+windowed observations when a batch is sampled: memory per transition does not grow with H.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from metazoo.envs import HistoryVecEnv
+from metazoo.history import transition_rows
+from metazoo.interfaces import EnvSpec
+
+
+@dataclass(frozen=True)
+class WindowLayout:
+    """Where the state, the window and the mask sit in a windowed observation."""
+
+    obs_dim: int
+    length: int
+    row_dim: int
+
+    @classmethod
+    def of(cls, spec: EnvSpec, length: int) -> WindowLayout:
+        return cls(spec.obs_dim, length, spec.transition_dim)
+
+    @property
+    def size(self) -> int:
+        return self.obs_dim + self.length * self.row_dim + self.length
+
+    def space(self) -> gym.spaces.Box:
+        return gym.spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
+
+    def join(self, obs: np.ndarray, window: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        n = len(obs)
+        return np.concatenate(
+            [np.asarray(obs, dtype=np.float32).reshape(n, -1), window.reshape(n, -1), mask.reshape(n, -1)], axis=1
+        ).astype(np.float32)
+
+    def split(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(state (B, obs_dim), window (B, H, row_dim), mask (B, H)) views of a batch of observations."""
+        o, w = self.obs_dim, self.length * self.row_dim
+        window = flat[:, o:o + w].reshape(len(flat), self.length, self.row_dim)
+        return flat[:, :o], window, flat[:, o + w:]
+
+
+class WindowObservation(HistoryVecEnv):
+    """Observations become ``[s | window | mask]`` (see ``WindowLayout``)."""
+
+    def __init__(self, venv: VecEnv, spec: EnvSpec, *, length: int, reset_on: str = "trial") -> None:
+        self.layout = WindowLayout.of(spec, length)
+        super().__init__(venv, spec, length=length, reset_on=reset_on, observation_space=self.layout.space())
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        window, mask = self.history.window()
+        return self.layout.join(obs, window, mask)
+
+
+class WindowReplayBuffer(ReplayBuffer):
+    """An SB3 replay buffer for windowed observations that stores only s, a, r, s' and window lengths.
+
+    Pass it to an off-policy agent with ``algo_kwargs={"replay_buffer_class": WindowReplayBuffer,
+    "replay_buffer_kwargs": {"layout": layout}}``. Windows are rebuilt from the stored transitions of
+    the same env, so a sampled observation equals the one the policy saw when acting.
+    """
+
+    def __init__(self, buffer_size: int, observation_space: gym.spaces.Space, action_space: gym.spaces.Space,
+                 device: torch.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
+                 handle_timeout_termination: bool = True, *, layout: WindowLayout) -> None:
+        if optimize_memory_usage:
+            raise ValueError("WindowReplayBuffer stores next observations itself; use optimize_memory_usage=False")
+        self.layout = layout
+        state_space = gym.spaces.Box(-np.inf, np.inf, shape=(layout.obs_dim,), dtype=np.float32)
+        super().__init__(buffer_size, state_space, action_space, device, n_envs, False, handle_timeout_termination)
+        self.window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
+        self.next_window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
+        self._discrete = not isinstance(action_space, gym.spaces.Box)
+        self._spec = EnvSpec(layout.obs_dim, self.action_dim if not self._discrete else int(action_space.n),
+                             "discrete" if self._discrete else "continuous", 0)
+
+    def _counts(self, flat: np.ndarray) -> np.ndarray:
+        return flat.reshape(self.n_envs, -1)[:, -self.layout.length:].sum(axis=1).round().astype(np.int32)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
+            infos: list[dict[str, Any]]) -> None:
+        o = self.layout.obs_dim
+        self.window_count[self.pos] = self._counts(obs)
+        self.next_window_count[self.pos] = self._counts(next_obs)
+        states = np.asarray(obs).reshape(self.n_envs, -1)[:, :o]
+        next_states = np.asarray(next_obs).reshape(self.n_envs, -1)[:, :o]
+        super().add(states, next_states, action, reward, done, infos)
+
+    def _env_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Stored actions are SB3's scaled ones in [-1, 1]; histories hold the env's own actions."""
+        if self._discrete:
+            return actions.reshape(-1)
+        low, high = self.action_space.low, self.action_space.high
+        return low + 0.5 * (actions + 1.0) * (high - low)
+
+    def _windows(self, last: np.ndarray, env: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Windows of ``count`` transitions ending at position ``last`` (inclusive) of each env."""
+        h = self.layout.length
+        steps = np.arange(h)[None, :]
+        pos = (last[:, None] - count[:, None] + 1 + steps) % self.buffer_size
+        envs = np.broadcast_to(env[:, None], pos.shape)
+        rows = transition_rows(
+            self.observations[pos, envs].reshape(-1, self.layout.obs_dim),
+            self._env_actions(self.actions[pos, envs].reshape(pos.size, -1)),
+            self.rewards[pos, envs].reshape(-1),
+            self.next_observations[pos, envs].reshape(-1, self.layout.obs_dim),
+            self._spec,
+        ).reshape(len(last), h, -1)
+        mask = (steps < count[:, None]).astype(np.float32)
+        return rows * mask[:, :, None], mask
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        count = self.window_count[batch_inds, env_indices]
+        next_count = self.next_window_count[batch_inds, env_indices]
+        window, mask = self._windows(batch_inds - 1, env_indices, count)
+        next_window, next_mask = self._windows(batch_inds, env_indices, next_count)
+        obs = self.layout.join(self.observations[batch_inds, env_indices], window, mask)
+        next_obs = self.layout.join(self.next_observations[batch_inds, env_indices], next_window, next_mask)
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        data = (obs, self.actions[batch_inds, env_indices], next_obs, dones.reshape(-1, 1),
+                self.rewards[batch_inds, env_indices].reshape(-1, 1))
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))

@@ -1,0 +1,1 @@
+"""Meta-World ML1 / ML10 task families."""

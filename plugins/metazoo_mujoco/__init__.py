@@ -1,0 +1,1 @@
+"""HalfCheetah (volume, direction) task families on gymnasium's MuJoCo envs."""

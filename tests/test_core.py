@@ -1,0 +1,105 @@
+"""The core: no plugin imported with it, registry rules, config validation."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from metazoo import Method, plugins
+from metazoo.config import parse_override
+from metazoo.errors import ConfigError, IncompatibleError, RegistryError
+from metazoo.experiment import resolve
+from metazoo.registry import Registry
+
+
+def test_importing_the_core_imports_no_plugin():
+    code = ("import sys, metazoo, metazoo.cli, metazoo.train, metazoo.evaluate, metazoo.sequences; "
+            "print([m for m in sys.modules if m.startswith('metazoo_')])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_core_never_branches_on_a_component_name():
+    import pathlib
+
+    import metazoo
+
+    core = pathlib.Path(metazoo.__file__).parent
+    for path in core.glob("*.py"):
+        text = path.read_text()
+        for name in ("'sac'", '"sac"', "'ppo'", '"ppo"', '"emerald"', "'emerald'"):
+            assert f"== {name}" not in text, f"{path.name} compares against {name}"
+
+
+def test_builtin_plugins_come_from_entry_points_with_versions():
+    infos = plugins.plugin_infos()
+    for name in ("agents", "classic", "emerald", "plain"):
+        assert infos[name].error is None and infos[name].version
+    prov = plugins.registry().provenance("method", "emerald")
+    assert prov["plugin"] == "emerald" and prov["version"]
+
+
+class _Fake(Method):
+    name = "fake"
+
+    def wrap_env(self, venv, *, training):
+        return venv
+
+
+def test_duplicate_registration_names_both_plugins():
+    reg = Registry()
+    reg.add("method", _Fake, plugin="first", version="1")
+    with pytest.raises(RegistryError, match="registered twice: by plugin 'first' and by plugin 'second'"):
+        reg.add("method", _Fake, plugin="second", version="1")
+
+
+def test_wrong_type_says_what_to_inherit_from():
+    reg = Registry()
+    with pytest.raises(RegistryError, match="must be a class that inherits from metazoo.Method"):
+        reg.add("method", object, "thing", plugin="p", version="1")
+
+
+def test_unknown_name_lists_valid_ones_and_the_closest():
+    with pytest.raises(RegistryError, match=r"unknown method 'emerlad'; did you mean 'emerald'\? valid methods:"):
+        plugins.registry().get("method", "emerlad")
+
+
+def test_config_errors_are_located():
+    with pytest.raises(ConfigError, match=r"^agent.learning_rate: Input should be greater than 0"):
+        resolve(method="none", agent="sac", overrides=["agent.learning_rate=-1"])
+    with pytest.raises(ConfigError, match=r"^method.not_a_key: unknown key"):
+        resolve(method="emerald", overrides=["method.not_a_key=3"])
+    with pytest.raises(ConfigError, match="unknown preset 'fast'"):
+        resolve(preset="fast")
+
+
+def test_sac_on_discrete_only_family_is_incompatible():
+    from metazoo.interfaces import TaskSampler
+
+    class DiscreteOnly(TaskSampler):
+        name = "discrete-only"
+        action_kinds = ("discrete",)
+
+    from metazoo.experiment import choose_action_kind
+
+    with pytest.raises(IncompatibleError, match="agent 'sac' needs continuous actions"):
+        choose_action_kind(DiscreteOnly, plugins.registry().get("agent", "sac"))
+    assert choose_action_kind(plugins.registry().get("task_sampler", "cartpole"),
+                              plugins.registry().get("agent", "ppo")) == "discrete"
+
+
+def test_overrides_parse_yaml_scalars():
+    assert parse_override("agent.learning_rate=1e-4") == (["agent", "learning_rate"], 1e-4)
+    assert parse_override("agent.net_arch=[32, 32]") == (["agent", "net_arch"], [32, 32])
+    with pytest.raises(ConfigError, match="keys start with one of"):
+        parse_override("learning_rate=3")
+
+
+def test_layers_apply_in_order():
+    exp = resolve(method="emerald", agent="sac", family="pendulum", preset="paper")
+    assert exp.settings.total_steps == 500_000 and exp.method.epochs == 3000 and exp.agent.learning_rate == 1e-4
+    cpu = resolve(method="emerald", agent="sac", family="pendulum", preset="cpu",
+                  overrides=["method.epochs=7"])
+    assert cpu.method.epochs == 7 and cpu.method.latent_dim == 2 and cpu.agent.buffer_size == 50_000

@@ -1,0 +1,101 @@
+"""The shared history mechanism: online windows, sample-time windows, and the windowed replay buffer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from metazoo import plugins
+from metazoo.envs import make_vec_env, spec_of
+from metazoo.history import HistoryBuffer, window_indices
+from metazoo.interfaces import EnvSpec
+from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer
+
+
+def test_history_buffer_keeps_last_h_in_order_and_resets_per_env():
+    spec = EnvSpec(obs_dim=1, action_dim=1, action_kind="continuous", horizon=10)
+    hist = HistoryBuffer(num_envs=2, length=3, spec=spec)
+    for t in range(5):
+        hist.push(np.full((2, 1), t), np.zeros((2, 1)), np.full(2, 10.0 * t), np.full((2, 1), t + 1))
+    window, mask = hist.window()
+    assert mask.tolist() == [[1, 1, 1], [1, 1, 1]]
+    assert window[0, :, 0].tolist() == [2, 3, 4]  # the three newest, oldest first
+    assert window[0, :, 2].tolist() == [20, 30, 40]
+    hist.reset(np.array([False, True]))
+    hist.push(np.full((2, 1), 7), np.zeros((2, 1)), np.zeros(2), np.zeros((2, 1)))
+    window, mask = hist.window()
+    assert mask[1].tolist() == [1, 0, 0] and window[1, 0, 0] == 7 and not window[1, 1:].any()
+    assert window[0, :, 0].tolist() == [3, 4, 7]
+
+
+def test_window_indices_stop_at_history_start_and_exclude_the_transition_itself():
+    idx, mask = window_indices(np.array([5, 12, 3]), np.array([0, 10, 3]), length=4)
+    assert idx[0].tolist() == [1, 2, 3, 4] and mask[0].tolist() == [1, 1, 1, 1]
+    assert idx[1][:2].tolist() == [10, 11] and mask[1].tolist() == [1, 1, 0, 0]
+    assert mask[2].tolist() == [0, 0, 0, 0]
+
+
+@pytest.fixture()
+def cartpole():
+    sampler = plugins.registry().get("task_sampler", "cartpole")(
+        plugins.registry().get("task_sampler", "cartpole").config_model()
+    )
+    return sampler, spec_of(sampler, "continuous")
+
+
+def test_window_observation_holds_only_past_transitions_and_resets_at_episode_end(cartpole):
+    sampler, spec = cartpole
+    venv = WindowObservation(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=1,
+                                          action_kind="continuous", seed=0), spec, length=4)
+    layout = venv.layout
+    obs = venv.reset()
+    assert layout.split(__import__("torch").as_tensor(obs))[2].sum() == 0  # empty history at the start
+    rng = np.random.default_rng(0)
+    prev_raw = obs[:, : spec.obs_dim].copy()
+    for _ in range(60):
+        action = rng.uniform(-1, 1, size=(1, 1)).astype(np.float32)
+        obs, reward, done, info = venv.step(action)
+        if done[0]:
+            terminal = info[0]["terminal_observation"]
+            assert terminal[-4:].sum() >= 1  # the terminal obs still sees its episode
+            assert obs[0, -4:].sum() == 0  # a new episode starts with an empty window
+        else:
+            window = obs[0, spec.obs_dim: spec.obs_dim + 4 * spec.transition_dim].reshape(4, -1)
+            count = int(obs[0, -4:].sum())
+            last = window[count - 1]
+            assert np.allclose(last[: spec.obs_dim], prev_raw[0])  # newest row is the step just taken
+            assert np.isclose(last[spec.obs_dim + 1], reward[0])
+        prev_raw = obs[:, : spec.obs_dim].copy()
+
+
+def test_window_replay_buffer_rebuilds_exactly_what_the_policy_saw(cartpole):
+    sampler, spec = cartpole
+    n_envs, length = 2, 5
+    venv = WindowObservation(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=n_envs,
+                                          action_kind="continuous", seed=1), spec, length=length)
+    layout = WindowLayout.of(spec, length)
+    buffer = WindowReplayBuffer(200, venv.observation_space, venv.action_space, "cpu", n_envs=n_envs,
+                                layout=layout)
+    rng = np.random.default_rng(1)
+    obs = venv.reset()
+    seen_obs, seen_next = [], []
+    for _ in range(80):
+        action = rng.uniform(-1, 1, size=(n_envs, 1)).astype(np.float32)
+        new_obs, reward, done, infos = venv.step(action)
+        next_obs = new_obs.copy()
+        for i in np.flatnonzero(done):
+            next_obs[i] = infos[i]["terminal_observation"]
+        buffer.add(obs, next_obs, action, reward, done, infos)  # low=-1, high=1: scaled == env action
+        seen_obs.append(obs.copy())
+        seen_next.append(next_obs.copy())
+        obs = new_obs
+    assert buffer.observations.shape[-1] == spec.obs_dim  # no window stored per transition
+    np.random.seed(3)
+    inds = np.arange(80)
+    samples = buffer._get_samples(inds)
+    np.random.seed(3)
+    envs = np.random.randint(0, high=n_envs, size=(80,))
+    expected = np.stack([seen_obs[t][e] for t, e in zip(inds, envs, strict=True)])
+    expected_next = np.stack([seen_next[t][e] for t, e in zip(inds, envs, strict=True)])
+    assert np.allclose(samples.observations.numpy(), expected, atol=1e-6)
+    assert np.allclose(samples.next_observations.numpy(), expected_next, atol=1e-6)
