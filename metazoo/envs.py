@@ -54,10 +54,15 @@ class MultiTaskEnv(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
+        # ``same_task``: start this episode again on the current task (for methods that probe the env
+        # before the episode proper, e.g. PPO-EP); the trial and episode counters do not move.
+        same_task = options.pop("same_task", False) and self.trial >= 0
         new_trial = options.pop("new_trial", False) or self.episode_in_trial + 1 >= self.episodes_per_trial
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        if new_trial:
+        if same_task:
+            pass
+        elif new_trial:
             self.trial += 1
             self.episode_in_trial = 0
             self.task_env.set_task(self._next_task())

@@ -62,6 +62,18 @@ def register_commands(register: Register) -> None:
 
 
 @hookspec
+def tune_search_space(
+    method: str, agent: str, family: str, space: dict[str, list[Any]]
+) -> dict[str, list[Any]] | None:
+    """Extra axes for ``metazoo tune --space extended``: ``{"method.key": [v1, v2, ...]}``.
+
+    ``space`` is the shared grid (a copy; the paper's Appendix N: ``agent.gamma`` and
+    ``agent.learning_rate``). Return new axes for the (method, agent, family) at hand, or ``None``;
+    the shared axes cannot be replaced, so every method keeps the same grid by default.
+    """
+
+
+@hookspec
 def register_config_roots(register: Register) -> None:
     """Register folders of YAML defaults laid out like metazoo's ``configs/``.
 

@@ -188,7 +188,8 @@ class Encoder(torch.nn.Module, Component):
         enc = Encoder(config, input_dim=spec.transition_dim)
         z = enc(window, mask)          # window (B, H, input_dim), mask (B, H) -> z (B, enc.output_dim)
 
-    Windows are chronological and left-padded with zeros; ``mask`` is 1 where a row is real.
+    Windows are chronological, valid rows first and zero rows after (as ``metazoo.history`` builds
+    them); ``mask`` is 1 where a row is real.
     """
 
     def __init__(self, config: ComponentConfig, *, input_dim: int) -> None:

@@ -123,6 +123,17 @@ def plugin_infos() -> dict[str, PluginInfo]:
     return state().plugins
 
 
+def tune_search_space(method: str, agent: str, family: str, space: dict[str, list[Any]]) -> list[tuple[str, Any]]:
+    """Each plugin's answer to the ``tune_search_space`` hook, as (plugin name, returned axes)."""
+    out = []
+    for impl in state().pm.hook.tune_search_space.get_hookimpls():
+        kwargs = {"method": method, "agent": agent, "family": family, "space": {k: list(v) for k, v in space.items()}}
+        axes = impl.function(**{k: v for k, v in kwargs.items() if k in impl.argnames})
+        if axes is not None:
+            out.append((impl.plugin_name, axes))
+    return out
+
+
 def register_plugin(obj: Any, name: str, version: str = "0") -> None:
     """Register a plugin object from code (tests, notebooks); takes effect on the next lookup."""
     _extra_plugins.append((obj, name, version))

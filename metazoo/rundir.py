@@ -6,12 +6,15 @@ Checkpoints are written into a fresh folder, completed by ``state.json``, and on
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import platform
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -29,13 +32,59 @@ TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "mujoco", "metawo
                     "optuna", "numpy", "metazoo")
 
 
-def write_atomic(path: Path, text: str) -> None:
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def disk_error(exc: OSError, path: Path, doing: str, kept: str = "") -> RunDirError:
+    """A one-line error for an OSError while ``doing`` something in ``path``: what to free, what is kept."""
+    kept = f"; {kept}" if kept else ""
+    if exc.errno in DISK_FULL:
+        return RunDirError(
+            f"no space left on the disk holding {path} while {doing}{kept}; free space there (old runs, "
+            "tensorboard logs, replay buffers) and resume with `metazoo train --resume RUN_DIR`"
+        )
+    return RunDirError(f"cannot write {path} while {doing}: {exc.strerror or exc}{kept}; check the disk "
+                       "and the folder's permissions, then resume with `metazoo train --resume RUN_DIR`")
+
+
+@contextlib.contextmanager
+def guard_disk(path: Path, doing: str, kept: str = "") -> Iterator[None]:
+    """Turn an OSError raised inside the block into the one-line RunDirError of ``disk_error``."""
+    try:
+        yield
+    except OSError as exc:
+        raise disk_error(exc, path, doing, kept) from None
+
+
+def write_atomic(path: Path, text: str | bytes) -> None:
+    """Write ``path`` through a temporary file and a rename: readers see the old or the new file."""
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(text.encode() if isinstance(text, str) else text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def fsync_tree(path: Path) -> None:
+    """Flush every file under ``path`` and the folder itself to disk (a power cut keeps them whole)."""
+    for file in path.iterdir():
+        if file.is_file():
+            with open(file, "rb") as fh:
+                os.fsync(fh.fileno())
+    fsync_dir(path)
+
+
+def fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -132,7 +181,8 @@ class RunDir:
 
     # --- metrics ------------------------------------------------------------------------------
     def log(self, record: dict[str, Any]) -> None:
-        with open(self.metrics_path, "a") as fh:
+        with guard_disk(self.metrics_path, "logging metrics", "the latest checkpoint is kept"), \
+                open(self.metrics_path, "a") as fh:
             fh.write(json.dumps(record) + "\n")
 
     def metrics(self) -> list[dict[str, Any]]:
@@ -156,17 +206,35 @@ class RunDir:
 
     # --- checkpoints --------------------------------------------------------------------------
     def new_checkpoint(self, steps: int) -> Path:
-        path = self.checkpoints / f"step-{steps:010d}"
-        shutil.rmtree(path, ignore_errors=True)
-        path.mkdir(parents=True)
+        """A fresh, empty folder for the checkpoint at ``steps``; never the one ``LATEST`` names."""
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        base = f"step-{steps:010d}"
+        path, k = self.checkpoints / base, 0
+        while path.exists():
+            k += 1
+            path = self.checkpoints / f"{base}-{k}"
+        path.mkdir()
         return path
 
     def commit_checkpoint(self, path: Path, state: dict[str, Any]) -> None:
-        """Seal ``path`` with its state and make it the latest; older checkpoints are removed."""
+        """Seal ``path`` with its state and make it the latest; older checkpoints are removed.
+
+        Order matters for a crash at any moment: the files, then ``state.json``, each flushed to
+        disk, then the atomic rename of ``LATEST``; until that rename the previous checkpoint is
+        the latest, and folders that ``LATEST`` does not name are only leftovers.
+        """
+        fsync_tree(path)
         write_json(path / STATE, state)
         write_atomic(self.checkpoints / LATEST, path.name + "\n")
+        fsync_dir(self.checkpoints)
+        self.remove_stale_checkpoints()
+
+    def remove_stale_checkpoints(self) -> None:
+        """Delete every checkpoint folder except the one ``LATEST`` names (partial writes included)."""
+        marker = self.checkpoints / LATEST
+        keep = marker.read_text().strip() if marker.is_file() else None
         for other in self.checkpoints.iterdir():
-            if other.is_dir() and other.name != path.name:
+            if other.is_dir() and other.name != keep:
                 shutil.rmtree(other, ignore_errors=True)
 
     def latest_checkpoint(self) -> tuple[Path, dict[str, Any]] | None:

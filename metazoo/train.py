@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import io
+import math
 import random
 import time
 from pathlib import Path
@@ -24,9 +26,12 @@ from metazoo.experiment import Experiment, resolve, task_set_hashes
 from metazoo.interfaces import Agent, AgentInfo, Method, PretrainContext, TaskSampler, TaskSets
 from metazoo.plugins import plugin_infos, registry
 from metazoo.progress import Progress
-from metazoo.rundir import RunDir, command_line, git_commit, versions, write_json
+from metazoo.rundir import RunDir, command_line, disk_error, git_commit, guard_disk, versions, write_atomic, write_json
 
 METHOD_STATE = "method.pt"
+#: Off-policy agents update every step; their weights are scanned for NaN at most this often
+#: (their logged losses are checked at every update, and the weights at every checkpoint).
+WEIGHT_CHECK_EVERY = 1000
 
 
 def seed_everything(seed: int, threads: int) -> None:
@@ -73,6 +78,16 @@ class _Loop(BaseCallback):
         self.next_eval = (start // s.eval_every + 1) * s.eval_every
         self.next_checkpoint = (start // s.checkpoint_every + 1) * s.checkpoint_every
         self.recent: list[float] = []
+        self.next_weight_check = start
+
+    def _on_rollout_start(self) -> None:
+        # Runs right after the agent's update and before the policy acts again: a NaN loss is caught
+        # here, before a NaN policy crashes the rollout or reaches a checkpoint.
+        t = self.trainer
+        t.check_losses(self.logger.name_to_value)
+        if self.num_timesteps >= self.next_weight_check:
+            self.next_weight_check = self.num_timesteps + WEIGHT_CHECK_EVERY
+            t._check_finite()
 
     def _on_step(self) -> bool:
         t = self.trainer
@@ -100,27 +115,33 @@ class _Loop(BaseCallback):
 class Trainer:
     """One run: builds the components of ``exp`` and drives them, writing into ``run``."""
 
-    def __init__(self, exp: Experiment, run: RunDir, progress: Progress | None = None) -> None:
+    def __init__(self, exp: Experiment, run: RunDir, progress: Progress | None = None,
+                 sets: TaskSets | None = None) -> None:
         self.exp = exp
         self.run_dir = run
         self.progress = progress or Progress()
         s = exp.settings
         seed_everything(s.seed, s.torch_threads)
         self.sampler: TaskSampler = exp.family_cls(exp.family, seed=s.seed)
-        self.sets = self.sampler.task_sets()
+        # ``sets`` replaces the family's task sets: "train" is learned on, every set is evaluated
+        # (``metazoo tune`` trains on part of "train" and scores on the held-out rest).
+        self.sets = self.sampler.task_sets() if sets is None else sets
         self.action_kind = exp.action_kind
         self.spec = spec_of(self.sampler, self.action_kind)
         self.method: Method = exp.method_cls(exp.method, spec=self.spec, seed=s.seed)
         self.offline_steps = 0
         self.agent: Agent | None = None  # type: ignore[assignment]
+        self.checkpointed_steps: int | None = None
 
     # --- construction -------------------------------------------------------------------------
     @classmethod
-    def start(cls, exp: Experiment, path: str | Path, progress: Progress | None = None) -> Trainer:
-        """A new run in ``path`` (created only now, after every check passed)."""
-        sampler = exp.family_cls(exp.family, seed=exp.settings.seed)
-        run = RunDir.create(path, to_yaml(exp.to_dict()), provenance(exp, sampler.task_sets()))
-        return cls(exp, run, progress)
+    def start(cls, exp: Experiment, path: str | Path, progress: Progress | None = None,
+              sets: TaskSets | None = None) -> Trainer:
+        """A new run in ``path`` (created only now, after every check passed), on ``sets`` if given."""
+        if sets is None:
+            sets = exp.family_cls(exp.family, seed=exp.settings.seed).task_sets()
+        run = RunDir.create(path, to_yaml(exp.to_dict()), provenance(exp, sets))
+        return cls(exp, run, progress, sets)
 
     @classmethod
     def resume(cls, path: str | Path, progress: Progress | None = None) -> Trainer:
@@ -145,6 +166,7 @@ class Trainer:
         """Load the latest checkpoint, if any. Returns whether one was loaded."""
         latest = self.run_dir.latest_checkpoint()
         if latest is None:
+            self.run_dir.truncate_metrics(0)  # lines of a pretraining that was killed
             return False
         path, state = latest
         try:
@@ -157,6 +179,9 @@ class Trainer:
         if state.get("agent_saved"):
             self.agent.load(str(path))
         self.run_dir.truncate_metrics(int(state["metrics_lines"]))
+        self.checkpointed_steps = int(state["policy_steps"])
+        self.run_dir.log({"phase": "resume", "policy_steps": self.checkpointed_steps,
+                          "checkpoint": path.name})
         return True
 
     # --- phases -------------------------------------------------------------------------------
@@ -193,27 +218,87 @@ class Trainer:
         self.progress.message(f"[eval] {steps} policy steps: " + "  ".join(f"{k} {v:.4g}" for k, v in shown.items()))
 
     def checkpoint(self) -> None:
+        """Write a checkpoint of the current step; a failure at any point keeps the previous one."""
         assert self.agent is not None
         self._check_finite()
         steps = self.agent.num_timesteps
-        path = self.run_dir.new_checkpoint(steps)
-        torch.save(self.method.state_dict(), path / METHOD_STATE)
-        self.agent.save(str(path))
-        self.run_dir.commit_checkpoint(path, {
-            "policy_steps": steps, "offline_steps": self.offline_steps, "agent_saved": True,
-            "metrics_lines": self.run_dir.metrics_line_count(), "time": time.time(),
-        })
+        try:
+            path = self.run_dir.new_checkpoint(steps)
+            buffer = io.BytesIO()  # serialised in memory, so that a full disk raises a plain OSError
+            torch.save(self.method.state_dict(), buffer)
+            write_atomic(path / METHOD_STATE, buffer.getvalue())
+            self.agent.save(str(path))
+            self.run_dir.commit_checkpoint(path, {
+                "policy_steps": steps, "offline_steps": self.offline_steps, "agent_saved": True,
+                "metrics_lines": self.run_dir.metrics_line_count(), "time": time.time(),
+            })
+        except OSError as exc:
+            self.run_dir.remove_stale_checkpoints()
+            raise disk_error(exc, self.run_dir.checkpoints, f"writing the checkpoint at {steps} policy steps",
+                             self.kept_checkpoint()) from None
+        except BaseException:
+            self.run_dir.remove_stale_checkpoints()
+            raise
+        self.checkpointed_steps = steps
+
+    def kept_checkpoint(self) -> str:
+        """Which checkpoint a failed run leaves behind, for its error message."""
+        latest = self.run_dir.latest_checkpoint()
+        if latest is None:
+            return "no checkpoint was written yet"
+        path, state = latest
+        return f"the last good checkpoint {path} ({state['policy_steps']} policy steps) is kept"
+
+    def _weights_finite(self) -> bool:
+        model = getattr(self.agent, "model", None)
+        params = list(model.policy.parameters()) if model is not None else []
+        return all(bool(torch.isfinite(p).all()) for p in params) and _all_finite(self.method.state_dict())
 
     def _check_finite(self) -> None:
-        model = getattr(self.agent, "model", None)
-        params = model.policy.parameters() if model is not None else []
-        if any(not torch.isfinite(p).all() for p in params):
+        if not self._weights_finite():
             raise TrainingDivergedError(
-                f"agent weights became NaN or infinite after {self.agent.num_timesteps} policy steps; the last "
-                f"good checkpoint in {self.run_dir.checkpoints} is kept; lower agent.learning_rate"
+                f"agent or method weights became NaN or infinite after {self.agent.num_timesteps} policy steps; "
+                "lower agent.learning_rate"
             )
 
+    def check_losses(self, logged: dict[str, Any]) -> None:
+        """Stop on a NaN or infinite loss among the values the agent logged (``train/..._loss``).
+
+        Only losses: other logged figures (SB3's explained variance, say) may be NaN in a healthy run.
+        """
+        for key, value in logged.items():
+            if key.startswith("train/") and "loss" in key and isinstance(value, int | float) \
+                    and not math.isfinite(value):
+                raise TrainingDivergedError(
+                    f"agent loss {key} became {value} after {self.agent.num_timesteps} policy steps; "
+                    "lower agent.learning_rate"
+                )
+
     def run(self) -> dict[str, Any]:
+        """Train (or continue) the run to its full budget, evaluate it and write ``results.json``.
+
+        A NaN or infinite loss or weight stops it with TrainingDivergedError (exit code 3), whose
+        message names the checkpoint that is kept.
+        """
+        try:
+            return self._run()
+        except TrainingDivergedError as exc:
+            raise TrainingDivergedError(f"{exc}; {self.kept_checkpoint()}") from None
+
+    def _learn(self, steps: int) -> None:
+        try:
+            self.agent.learn(steps, [*self.method.callbacks(), _Loop(self)])
+        except TrainingDivergedError:
+            raise
+        except Exception as exc:  # e.g. torch refusing a NaN distribution: report the cause, not the symptom
+            if not self._weights_finite():
+                raise TrainingDivergedError(
+                    f"agent or method weights became NaN or infinite after {self.agent.num_timesteps} policy "
+                    f"steps ({type(exc).__name__} in the agent); lower agent.learning_rate"
+                ) from None
+            raise
+
+    def _run(self) -> dict[str, Any]:
         started = time.monotonic()
         if not self._restore():
             self.pretrain()
@@ -222,11 +307,14 @@ class Trainer:
         remaining = self.policy_budget - self.agent.num_timesteps
         self.progress.start("policy", total=self.policy_budget, done=self.agent.num_timesteps)
         if remaining > 0:
-            self.agent.learn(remaining, [*self.method.callbacks(), _Loop(self)])
+            self._learn(remaining)
         self.progress.finish("policy")
-        self.checkpoint()
+        if self.checkpointed_steps != self.agent.num_timesteps:
+            self.checkpoint()
         results = self.results(self.evaluate(), time.monotonic() - started)
-        write_json(self.run_dir.results_path, results)
+        with guard_disk(self.run_dir.results_path, "writing the results", "the final checkpoint is kept; "
+                        "`metazoo evaluate RUN_DIR` evaluates it again"):
+            write_json(self.run_dir.results_path, results)
         self.progress.message(f"[done] {self.run_dir.path}: {summary_line(results)}")
         return results
 
@@ -243,6 +331,17 @@ class Trainer:
             "regimes": regimes,
             "wall_time_s": round(wall_time, 1),
         }
+
+
+def _all_finite(state: Any) -> bool:
+    """Whether every floating-point tensor in a (nested) state dict is finite."""
+    if isinstance(state, torch.Tensor):
+        return not state.is_floating_point() or bool(torch.isfinite(state).all())
+    if isinstance(state, dict):
+        return all(_all_finite(v) for v in state.values())
+    if isinstance(state, list | tuple):
+        return all(_all_finite(v) for v in state)
+    return True
 
 
 def reevaluate(path: str | Path, episodes: int | None = None, progress: Progress | None = None) -> dict[str, Any]:

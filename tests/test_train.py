@@ -109,3 +109,16 @@ def test_pendulum_bottom_start_hangs_down():
     obs, _ = env.reset(seed=0)
     assert obs[0] < -0.99  # cos(theta) near -1: hanging down
     assert env.m == 1.5 and env.l == 0.5
+
+
+def test_emerald_replay_memory_per_transition_does_not_grow_with_the_history(tmp_path):
+    widths = []
+    for length in (5, 100):
+        exp = _tiny("emerald", "sac", "pendulum", **{"method.history_length": str(length),
+                                                      "agent.buffer_size": "1000"})
+        trainer = Trainer.start(exp, tmp_path / f"h{length}")
+        trainer.pretrain()
+        trainer.agent = trainer._build_agent()
+        buffer = trainer.agent.model.replay_buffer
+        widths.append(buffer.observations.nbytes + buffer.next_observations.nbytes)
+    assert widths[0] == widths[1]

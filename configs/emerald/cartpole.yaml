@@ -15,4 +15,5 @@ presets:
     method: {offline_steps: 50000, epochs: 50}
     agent: {learning_rate: 0.0003, gamma: 0.99}
   cpu:
-    method: {offline_steps: 5000, epochs: 30}
+    # ~600 ARM updates instead of the paper's tens of thousands: a 10x learning rate compensates.
+    method: {offline_steps: 5000, epochs: 30, learning_rate: 0.001}

@@ -13,7 +13,8 @@ from metazoo.config import ComponentConfig
 class EmeraldConfig(ComponentConfig):
     """The ARM (psi, tau, rho, phi), its offline training, and what the policy sees."""
 
-    latent_dim: int = Field(2, gt=0, description="Size of the abstract state x (Table 10 'Latent Dim').")
+    latent_dim: int = Field(8, gt=0, description="Size of the abstract state x (Table 10 'Latent Dim'; for "
+                            "Pendulum the table's 2 loses state information, 8 is the released code's value).")
     context_dim: int = Field(12, gt=0, description="Size of the task embedding z (Table 10 'Context Dim').")
     hidden_dim: int = Field(32, gt=0, description="Hidden size of psi, tau and the LSTM (Table 10).")
     reward_hidden_dim: int = Field(8, gt=0, description="Hidden size of rho (Table 10 'Hidden Dim rho').")

@@ -1,0 +1,145 @@
+"""CaDM (PPO / SAC): a context encoder pretrained with CaDM's dynamics losses, frozen; the policy sees [s, c]."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.vec_env import VecEnv
+
+from metazoo.datasets import TransitionDataset, collect_random
+from metazoo.envs import HistoryVecEnv
+from metazoo.errors import TrainingDivergedError
+from metazoo.history import encode_actions, gather_windows
+from metazoo.interfaces import EnvSpec, Method, PretrainContext
+from metazoo_cadm.config import CadmConfig
+from metazoo_cadm.networks import CadmARM
+
+
+class CadmObservation(HistoryVecEnv):
+    """Observations become ``[s_t, c_t]``, c_t the context of the env's last K transitions of this episode."""
+
+    def __init__(self, venv: VecEnv, arm: CadmARM, spec: EnvSpec, length: int) -> None:
+        space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
+        super().__init__(venv, spec, length=length, reset_on="episode", observation_space=space)
+        self.arm = arm
+
+    @torch.no_grad()
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        window, mask = self.history.tensors()
+        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
+        return self.arm.represent(s, window, mask).numpy()
+
+
+class ModelData:
+    """CaDM's training samples from a flat dataset: for a start index i, the K (delta s, a) pairs before i
+    (same episode, past only) and the M transitions i, ..., i+M-1 that one context must predict."""
+
+    def __init__(self, data: TransitionDataset, history: int, future: int) -> None:
+        self.data = data
+        self.history, self.future = history, future
+        self.actions = encode_actions(data.actions, data.spec)
+        self.pairs = np.concatenate([data.next_obs - data.obs, self.actions], axis=1).astype(np.float32)
+
+    def batch(self, index: np.ndarray) -> dict[str, torch.Tensor]:
+        """Tensors for start indices of any shape S: pairs (S, K, o+a), transitions (S, M, ...)."""
+        d, flat = self.data, index.reshape(-1)
+        pairs, mask = gather_windows(self.pairs, flat, d.start[flat], self.history)
+        future = flat[:, None] + np.arange(self.future)[None, :]
+        inside = future < d.size
+        future = np.minimum(future, d.size - 1)
+        valid = (inside & (d.start[future] == d.start[flat][:, None])).astype(np.float32)
+        shape = index.shape
+        out = {"pairs": pairs, "pairs_mask": mask, "obs": d.obs[future], "next_obs": d.next_obs[future],
+               "actions": self.actions[future], "future_mask": valid}
+        return {k: torch.as_tensor(v, dtype=torch.float32).reshape(*shape, *v.shape[1:]) for k, v in out.items()}
+
+
+class Cadm(Method):
+    """CaDM (Lee et al., 2020), model-free variant: context encoder pretrained offline, then frozen."""
+
+    name = "cadm"
+    config_model = CadmConfig
+    config: CadmConfig
+
+    def __init__(self, config: CadmConfig, *, spec: EnvSpec, seed: int = 0) -> None:
+        super().__init__(config, spec=spec, seed=seed)
+        torch.manual_seed(seed)
+        self.arm = CadmARM(config, spec=spec)
+        self.optimizer = torch.optim.Adam(self.arm.parameters(), lr=config.learning_rate)
+        self.pretrained = False
+
+    def pretrain(self, ctx: PretrainContext) -> int:
+        if self.pretrained:
+            return 0
+        c = self.config
+        rng = np.random.default_rng(ctx.seed)
+        pool = [t for d in ctx.train_tasks for t in d.tasks]
+        count = len(pool) if c.offline_tasks == 0 else min(c.offline_tasks, len(pool))
+        chosen = rng.choice(len(pool), size=count, replace=False)
+        data = collect_random(ctx.sampler, [pool[i] for i in chosen], min(c.offline_steps, ctx.budget), self.spec,
+                              seed=ctx.seed, progress=ctx.progress)
+        self.fit(data, ctx)
+        return data.size
+
+    def fit(self, data: TransitionDataset, ctx: PretrainContext | None = None) -> list[dict[str, float]]:
+        """Train encoder and dynamics models for ``config.epochs`` epochs; returns mean losses per epoch.
+
+        Each ensemble member draws its own minibatch indices with replacement (CaDM bootstraps each member).
+        """
+        c = self.config
+        rng = np.random.default_rng(self.seed)
+        samples = ModelData(data, c.history_length, c.future_length)
+        self.arm.set_normalisation(torch.as_tensor(data.obs), torch.as_tensor(samples.actions),
+                                   torch.as_tensor(data.next_obs))
+        steps = max(1, data.size // c.batch_size)
+        progress = ctx.progress if ctx else None
+        if progress is not None:
+            progress.start("cadm model", total=c.epochs, unit="epochs")
+        started, history = time.monotonic(), []
+        self.arm.train()
+        for epoch in range(c.epochs):
+            sums: dict[str, float] = {}
+            for _ in range(steps):
+                losses = self.arm.losses(samples.batch(rng.integers(data.size, size=(c.ensemble_size, c.batch_size))))
+                if not torch.isfinite(losses["total"]):
+                    raise TrainingDivergedError(f"CaDM model loss became {losses['total'].item()} at epoch {epoch}; "
+                                                "lower method.learning_rate")
+                self.optimizer.zero_grad()
+                losses["total"].backward()
+                self.optimizer.step()
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach()) / steps
+            history.append(sums)
+            if ctx is not None and ctx.log is not None:
+                ctx.log({"phase": "cadm", "epoch": epoch, **{f"cadm/{k}": v for k, v in sums.items()}})
+            if progress is not None:
+                progress.update("cadm model", epoch + 1, loss=sums["total"])
+            if c.max_minutes and time.monotonic() - started > 60 * c.max_minutes:
+                break
+        if progress is not None:
+            progress.finish("cadm model")
+        self._freeze()
+        return history
+
+    def _freeze(self) -> None:
+        self.pretrained = True
+        self.arm.eval()
+        for p in self.arm.parameters():
+            p.requires_grad_(False)
+
+    def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
+        return CadmObservation(venv, self.arm, self.spec, self.config.history_length)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"arm": self.arm.state_dict(), "optimizer": self.optimizer.state_dict(), "pretrained": self.pretrained}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.arm.load_state_dict(state["arm"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        if state["pretrained"]:
+            self._freeze()

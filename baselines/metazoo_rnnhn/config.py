@@ -1,0 +1,21 @@
+"""RNN-HN's config. Defaults: Beck et al. (2022/2023, "Hypernetworks in Meta-RL") and their code
+(jacooba/hyper, config/default_conf.py); `configs/rnn-hn/` sets per-family values and preset budgets."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from metazoo.config import ComponentConfig
+
+
+class RNNHNConfig(ComponentConfig):
+    """The recurrent task encoder, the hypernetwork, and the history it reads."""
+
+    episodes_per_trial: int = Field(2, gt=0, description="Episodes per task trial; the history resets only when "
+                                    "the task changes (the code base's BAMDP trials, as VariBAD).")
+    history_length: int = Field(400, gt=0, description="Past transitions the GRU reads (the whole trial: "
+                                "2 episodes x 200 steps; the original's recurrent state spans the trial).")
+    hidden_size: int = Field(128, gt=0, description="GRU hidden size (encoder_gru_hidden_size=128, as VariBAD).")
+    task_embed_dim: int = Field(25, gt=0, description="Size of the task embedding the hypernetwork reads (25).")
+    hyper_layers: list[int] = Field([], description="Hidden layers of the hypernetwork between the embedding and "
+                                    "its heads (hypernet_layers=[] in the original).")

@@ -1,0 +1,255 @@
+"""Hypernetworks for meta-RL (Beck et al., 2022/2023; code jacooba/hyper), shared by RNN-HN and VI-HN.
+
+A ``HyperNetwork`` maps a task embedding e to every weight and bias of a base MLP, which then runs on the
+state alone, with per-sample weights (batched matmuls). Bias-HyperInit: the heads that output the base
+parameters start with zero weights and a bias equal to a freshly initialised base layer, so at
+initialisation every embedding yields the same, conventionally initialised, base network.
+
+SB3 wiring (the smallest overrides that put a generated network where SB3 has an MLP):
+
+- PPO: ``HyperActorCriticPolicy`` builds a ``HyperExtractor`` as its ``mlp_extractor`` whose outputs
+  already are the action logits / means and the value, so ``action_net`` and ``value_net`` are identities.
+- SAC: ``HyperSACPolicy`` builds ``HyperActor`` (``latent_pi`` generated, ``mu`` / ``log_std`` slices of its
+  output) and ``HyperCritic`` (each Q network generated, on [s, a]).
+
+Features are ``[s (state_dim) | task embedding]``: the observation itself for VI-HN (state and VariBAD
+belief), or the output of ``RecurrentTaskEncoder`` for RNN-HN.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import torch
+from metazoo_varibad.networks import TransitionGRU
+from stable_baselines3.common.policies import ActorCriticPolicy, ContinuousCritic
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.sac.policies import Actor, SACPolicy
+from torch import nn
+
+from metazoo.errors import ConfigError
+from metazoo.interfaces import EnvSpec
+from metazoo.sequences import WindowLayout
+
+LayerInit = Callable[[nn.Linear, bool], None]
+
+
+def orthogonal_init(out_gain: float, hidden_gain: float = math.sqrt(2)) -> LayerInit:
+    """SB3's PPO initialisation: orthogonal weights (gain sqrt 2, ``out_gain`` for the output), zero bias."""
+
+    def init(layer: nn.Linear, last: bool) -> None:
+        nn.init.orthogonal_(layer.weight, gain=out_gain if last else hidden_gain)
+        nn.init.zeros_(layer.bias)
+
+    return init
+
+
+def default_init(layer: nn.Linear, last: bool) -> None:
+    """PyTorch's own nn.Linear initialisation (what SB3's SAC networks use)."""
+
+
+class HyperNetwork(nn.Module):
+    """Generates the base MLP ``in_dim -> hidden... -> out_dim`` from an embedding and evaluates it.
+
+    ``trunk`` are the hypernetwork's own hidden layers over the embedding (ReLU; ``hypernet_layers=[]`` in
+    the original, i.e. linear heads on the embedding); one head per base layer outputs its weight and bias.
+    """
+
+    def __init__(self, in_dim: int, embed_dim: int, hidden: Sequence[int], out_dim: int, *,
+                 activation: type[nn.Module] = nn.ReLU, trunk: Sequence[int] = (),
+                 base_init: LayerInit = default_init) -> None:
+        super().__init__()
+        sizes = [in_dim, *hidden, out_dim]
+        self.shapes = list(zip(sizes[1:], sizes[:-1], strict=True))  # (out, in) of each base layer
+        layers: list[nn.Module] = []
+        width = embed_dim
+        for h in trunk:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        self.trunk = nn.Sequential(*layers)
+        self.heads = nn.ModuleList(nn.Linear(width, o * i + o) for o, i in self.shapes)
+        self.activation = activation()
+        self.base_init = base_init
+        self.reset_heads()
+
+    @torch.no_grad()
+    def reset_heads(self) -> None:
+        """Bias-HyperInit: zero head weights; head biases = the parameters of a freshly initialised base layer."""
+        for k, (head, (o, i)) in enumerate(zip(self.heads, self.shapes, strict=True)):
+            base = nn.Linear(i, o)
+            self.base_init(base, k == len(self.shapes) - 1)
+            head.weight.zero_()
+            head.bias.copy_(torch.cat([base.weight.reshape(-1), base.bias]))
+
+    def base_parameters(self, embedding: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per-sample (weight (B, out, in), bias (B, out)) of every base layer."""
+        f = self.trunk(embedding)
+        params = []
+        for head, (o, i) in zip(self.heads, self.shapes, strict=True):
+            flat = head(f)
+            params.append((flat[:, : o * i].reshape(-1, o, i), flat[:, o * i:]))
+        return params
+
+    def forward(self, x: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
+        h = x
+        params = self.base_parameters(embedding)
+        for k, (weight, bias) in enumerate(params):
+            h = torch.baddbmm(bias[:, None], h[:, None], weight.transpose(1, 2))[:, 0]
+            if k < len(params) - 1:
+                h = self.activation(h)
+        return h
+
+
+class HyperHead(nn.Module):
+    """A HyperNetwork on inputs ``[s | embedding | extra]``: the base net sees [s, extra], the HN the embedding.
+
+    ``extra`` is SAC's action for a Q network (empty for actors and PPO's critic).
+    """
+
+    def __init__(self, state_dim: int, features_dim: int, extra_dim: int, hidden: Sequence[int], out_dim: int,
+                 **kwargs: Any) -> None:
+        super().__init__()
+        if features_dim <= state_dim:
+            raise ConfigError("a hypernetwork needs a task embedding after the state in its features; "
+                              "check the method's state_dim")
+        self.state_dim, self.features_dim = state_dim, features_dim
+        self.net = HyperNetwork(state_dim + extra_dim, features_dim - state_dim, hidden, out_dim, **kwargs)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        base_in = torch.cat([x[:, : self.state_dim], x[:, self.features_dim:]], dim=1)
+        return self.net(base_in, x[:, self.state_dim: self.features_dim])
+
+
+class HyperExtractor(nn.Module):
+    """PPO's ``mlp_extractor``: generated actor (to the distribution's inputs) and critic (to the value)."""
+
+    def __init__(self, state_dim: int, features_dim: int, pi: Sequence[int], vf: Sequence[int], pi_out: int,
+                 activation: type[nn.Module], trunk: Sequence[int]) -> None:
+        super().__init__()
+        common = {"activation": activation, "trunk": trunk}
+        self.policy_net = HyperHead(state_dim, features_dim, 0, pi, pi_out, base_init=orthogonal_init(0.01),
+                                    **common)
+        self.value_net = HyperHead(state_dim, features_dim, 0, vf, 1, base_init=orthogonal_init(1.0), **common)
+        self.latent_dim_pi, self.latent_dim_vf = pi_out, 1
+
+    def reset_heads(self) -> None:
+        self.policy_net.net.reset_heads()
+        self.value_net.net.reset_heads()
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(features), self.forward_critic(features)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        return self.policy_net(features)
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        return self.value_net(features)
+
+
+class HyperActorCriticPolicy(ActorCriticPolicy):
+    """PPO policy whose actor and critic are generated by hypernetworks (kwargs ``state_dim``, ``hyper_layers``).
+
+    The Gaussian's state-independent log-std stays an ordinary parameter, as in SB3 and the original.
+    """
+
+    def __init__(self, *args: Any, state_dim: int, hyper_layers: Sequence[int] = (), **kwargs: Any) -> None:
+        self._hyper = {"state_dim": state_dim, "trunk": list(hyper_layers)}  # _build (below) runs inside init
+        super().__init__(*args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        arch = self.net_arch
+        pi, vf = (arch.get("pi", []), arch.get("vf", [])) if isinstance(arch, dict) else (arch, arch)
+        space = self.action_space
+        pi_out = int(space.n) if isinstance(space, gym.spaces.Discrete) else get_action_dim(space)
+        self.mlp_extractor = HyperExtractor(self._hyper["state_dim"], self.features_dim, pi, vf, pi_out,
+                                            self.activation_fn, self._hyper["trunk"])
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.action_net, self.value_net = nn.Identity(), nn.Identity()
+        self.mlp_extractor.reset_heads()  # ortho_init re-initialised every Linear of the extractor
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+
+class _Slice(nn.Module):
+    def __init__(self, start: int, stop: int) -> None:
+        super().__init__()
+        self.start, self.stop = start, stop
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[:, self.start: self.stop]
+
+
+class HyperActor(Actor):
+    """SAC actor: the generated base net outputs [mean | log_std] of the squashed Gaussian."""
+
+    def __init__(self, *args: Any, state_dim: int, trunk: Sequence[int] = (), **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.use_sde:
+            raise ConfigError("hypernetwork SAC actors do not support use_sde; leave agent.use_sde false")
+        a = get_action_dim(self.action_space)
+        self.latent_pi = HyperHead(state_dim, self.features_dim, 0, self.net_arch, 2 * a,
+                                   activation=self.activation_fn, trunk=trunk)
+        self.mu, self.log_std = _Slice(0, a), _Slice(a, 2 * a)
+
+
+class HyperCritic(ContinuousCritic):
+    """SAC critic: every Q network is generated; its base net sees [s, a]."""
+
+    def __init__(self, *args: Any, state_dim: int, trunk: Sequence[int] = (), **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        a = get_action_dim(self.action_space)
+        self.q_networks = []
+        for idx in range(self.n_critics):
+            q = HyperHead(state_dim, kwargs["features_dim"], a, kwargs["net_arch"], 1,
+                          activation=kwargs.get("activation_fn", nn.ReLU), trunk=trunk)
+            self.add_module(f"qf{idx}", q)  # replaces the plain MLP registered under this name
+            self.q_networks.append(q)
+
+
+class HyperSACPolicy(SACPolicy):
+    """SAC policy with ``HyperActor`` and ``HyperCritic`` (kwargs ``state_dim``, ``hyper_layers``)."""
+
+    def __init__(self, *args: Any, state_dim: int, hyper_layers: Sequence[int] = (), **kwargs: Any) -> None:
+        self._hyper = {"state_dim": state_dim, "trunk": list(hyper_layers)}
+        super().__init__(*args, **kwargs)
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> HyperActor:
+        kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return HyperActor(**kwargs, **self._hyper).to(self.device)
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> HyperCritic:
+        kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return HyperCritic(**kwargs, **self._hyper).to(self.device)
+
+
+def hyper_kwargs(on_policy: bool, state_dim: int, hyper_layers: Sequence[int]) -> dict[str, dict[str, Any]]:
+    """Agent kwargs that swap in the hypernetwork policy for PPO (on-policy) or SAC."""
+    policy = HyperActorCriticPolicy if on_policy else HyperSACPolicy
+    return {"algo_kwargs": {"policy": policy},
+            "policy_kwargs": {"state_dim": state_dim, "hyper_layers": list(hyper_layers)}}
+
+
+class RecurrentTaskEncoder(BaseFeaturesExtractor):
+    """RNN-HN's encoder: VariBAD's GRU body over the windowed history, then a linear task embedding.
+
+    Reads ``[s | window | mask]`` (metazoo.sequences.WindowLayout) and returns ``[s | e]``; trained by the
+    RL loss through the hypernetwork.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Box, *, spec: EnvSpec, length: int, embed_dim: int = 25,
+                 hidden_size: int = 128) -> None:
+        super().__init__(observation_space, features_dim=spec.obs_dim + embed_dim)
+        self.layout = WindowLayout.of(spec, length)
+        self.rnn = TransitionGRU(spec, hidden_size=hidden_size)
+        self.embed = nn.Linear(hidden_size, embed_dim)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        state, window, mask = self.layout.split(observations)
+        count = mask.sum(1).round().long()
+        hidden = self.rnn(window[:, : max(int(count.max()), 1)])[torch.arange(len(count)), count]
+        return torch.cat([state, self.embed(hidden)], dim=1)

@@ -1,0 +1,285 @@
+"""VariBAD as a metazoo method: the policy sees [s | belief mean | belief logvar], the VAE trains online.
+
+Pieces:
+
+- ``BeliefHistory`` / ``BeliefObservation``: the online pipeline. Each env's GRU hidden state advances by
+  one step per transition (no window is recomputed) and resets only at a trial boundary, so the belief
+  survives an episode boundary inside a trial but not a task change.
+- ``TrialStore``: the VAE's own buffer of complete trials, filled by the training env.
+- ``VAECallback``: VAE updates every ``update_every`` env steps during policy learning.
+- ``BeliefReplayBuffer`` (SAC): stores each transition once with its position in its trial and re-encodes
+  the beliefs of sampled transitions with the *current* encoder over the stored trial prefix.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from metazoo.envs import HistoryVecEnv
+from metazoo.errors import ConfigError, TrainingDivergedError
+from metazoo.history import HistoryBuffer
+from metazoo.interfaces import AgentInfo, EnvSpec, Method
+from metazoo.sequences import WindowLayout, WindowReplayBuffer
+from metazoo_varibad.config import VariBADConfig
+from metazoo_varibad.networks import BeliefEncoder, VariBADVAE
+
+
+class TrialStore:
+    """The VAE's trajectory buffer: the newest ``capacity`` complete trials, each a (T, D) array of rows."""
+
+    def __init__(self, capacity: int) -> None:
+        self.trials: deque[np.ndarray] = deque(maxlen=capacity)
+
+    def __len__(self) -> int:
+        return len(self.trials)
+
+    def add(self, trial: np.ndarray) -> None:
+        self.trials.append(trial)
+
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """``n`` trials drawn uniformly (with replacement), zero-padded to the longest: (rows, lengths)."""
+        chosen = [self.trials[i] for i in rng.integers(len(self.trials), size=n)]
+        lengths = np.array([len(t) for t in chosen])
+        rows = np.zeros((n, lengths.max(), chosen[0].shape[1]), dtype=np.float32)
+        for i, t in enumerate(chosen):
+            rows[i, : len(t)] = t
+        return torch.as_tensor(rows), torch.as_tensor(lengths)
+
+
+class BeliefHistory(HistoryBuffer):
+    """A one-row history that also advances each env's GRU hidden state, and records trials if asked.
+
+    ``reset(envs)`` with a mask (a trial ended) forgets those envs and hands their finished trials to the
+    store; ``reset()`` with no argument (the vector env was reset) forgets every env and drops its partial
+    trial. ``last_prefix[i]`` is the number of earlier transitions in the trial of env i's newest one.
+    """
+
+    def __init__(self, num_envs: int, spec: EnvSpec, encoder: BeliefEncoder, store: TrialStore | None) -> None:
+        super().__init__(num_envs, 1, spec)
+        self.encoder = encoder
+        self.store = store
+        self.hidden = torch.zeros(num_envs, encoder.hidden_size)
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+        self.last_prefix = np.zeros(num_envs, dtype=np.int64)
+        self.open: list[list[np.ndarray]] = [[] for _ in range(num_envs)]
+
+    def reset(self, envs: np.ndarray | None = None) -> None:
+        super().reset(envs)
+        idx = np.arange(self.num_envs) if envs is None else np.arange(self.num_envs)[envs]
+        for i in idx:
+            if envs is not None and self.store is not None and self.open[i]:
+                self.store.add(np.stack(self.open[i]))
+            self.open[i] = []
+        self.hidden[torch.as_tensor(idx, dtype=torch.long)] = 0.0
+        self.steps[idx] = 0
+
+    def push(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray) -> None:
+        super().push(obs, actions, rewards, next_obs)
+        rows = self.rows[:, 0].copy()
+        with torch.no_grad():
+            self.hidden = self.encoder.rnn.step(torch.as_tensor(rows), self.hidden)
+        self.last_prefix = self.steps.copy()
+        self.steps += 1
+        if self.store is not None:
+            for i in range(self.num_envs):
+                self.open[i].append(rows[i])
+
+    def beliefs(self) -> np.ndarray:
+        with torch.no_grad():
+            return torch.cat(self.encoder.belief(self.hidden), dim=-1).numpy()
+
+
+class BeliefObservation(HistoryVecEnv):
+    """Observations become [s | mean | logvar] of each env's own belief; ``info["trial_step"]`` is the
+    number of earlier transitions in the trial of the step just taken (what ``BeliefReplayBuffer`` needs)."""
+
+    def __init__(self, venv: VecEnv, spec: EnvSpec, encoder: BeliefEncoder, store: TrialStore | None) -> None:
+        space = gym.spaces.Box(-np.inf, np.inf, shape=(spec.obs_dim + 2 * encoder.latent_dim,), dtype=np.float32)
+        super().__init__(venv, spec, length=1, reset_on="trial", observation_space=space)
+        self.history = BeliefHistory(venv.num_envs, spec, encoder, store)
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        states = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
+        return np.concatenate([states, self.history.beliefs()], axis=1).astype(np.float32)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = super().step_wait()
+        for i, info in enumerate(infos):
+            info["trial_step"] = int(self.history.last_prefix[i])
+        return obs, rewards, dones, infos
+
+
+class BeliefReplayBuffer(WindowReplayBuffer):
+    """SAC's replay buffer for VariBAD: s, a, r, s' and the transition's position in its trial, stored once.
+
+    Sampled transitions get the beliefs of the *current* encoder (``self.encoder``, set by ``VAECallback``
+    at the start of learning and never pickled) over their stored trial prefix. The encoder only changes
+    at VAE updates (``encoder.version``), so each re-encoded belief is cached with that version: a sampled
+    transition whose cache is stale has its trial prefix rebuilt from the stored rows of its env and
+    re-encoded in one GRU pass, which refreshes the cache of every transition of that prefix. Memory per
+    transition: the stored transition, two counters and one belief (2 x latent_dim), whatever the trial
+    length ``layout.length``.
+    """
+
+    encoder: BeliefEncoder | None = None
+
+    def __init__(self, *args: Any, layout: WindowLayout, latent_dim: int, **kwargs: Any) -> None:
+        super().__init__(*args, layout=layout, **kwargs)
+        self.belief_cache = np.zeros((self.buffer_size, self.n_envs, 2 * latent_dim), dtype=np.float32)
+        self.cache_version = np.full((self.buffer_size, self.n_envs), -1, dtype=np.int64)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
+            infos: list[dict[str, Any]]) -> None:
+        prefix = np.array([int(info.get("trial_step", 0)) for info in infos], dtype=np.int32)
+        self.window_count[self.pos] = np.minimum(prefix, self.layout.length - 1)
+        self.cache_version[self.pos] = -1
+        o = self.layout.obs_dim
+        states = np.asarray(obs).reshape(self.n_envs, -1)[:, :o]
+        next_states = np.asarray(next_obs).reshape(self.n_envs, -1)[:, :o]
+        ReplayBuffer.add(self, states, next_states, action, reward, done, infos)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("encoder", None)
+        return state
+
+    def _refresh(self, pos: np.ndarray, env: np.ndarray, count: np.ndarray, version: int) -> None:
+        """Re-encode, per (trial, env), the prefix through the latest sampled position of that trial."""
+        start = (pos - count) % self.buffer_size
+        keys = np.unique(np.stack([start, env]), axis=1)
+        last = np.array([pos[(start == s) & (env == e)].max() for s, e in keys.T])
+        length = (last - keys[0]) % self.buffer_size + 1
+        rows, _ = self._windows(last, keys[1], length)
+        with torch.no_grad():
+            beliefs = self.encoder.flat_beliefs(torch.as_tensor(rows[:, : int(length.max())])).numpy()
+        for i, (s, e) in enumerate(keys.T):
+            where = (s + np.arange(length[i])) % self.buffer_size
+            self.belief_cache[where, e] = beliefs[i, 1: length[i] + 1]
+            self.cache_version[where, e] = version
+
+    def beliefs(self, pos: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Current-encoder beliefs before and after the transitions at (pos, env)."""
+        if self.encoder is None:
+            raise RuntimeError("BeliefReplayBuffer has no encoder; VariBAD's VAECallback sets it at learn()")
+        version = int(self.encoder.version)
+        count = self.window_count[pos, env].astype(np.int64)
+        stale = self.cache_version[pos, env] != version
+        if stale.any():
+            self._refresh(pos[stale], env[stale], count[stale], version)
+        with torch.no_grad():
+            prior = torch.cat(self.encoder.belief(torch.zeros(self.encoder.hidden_size)), -1).numpy()
+        before = np.where((count > 0)[:, None], self.belief_cache[(pos - 1) % self.buffer_size, env], prior)
+        return before, self.belief_cache[pos, env]
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        belief, next_belief = self.beliefs(batch_inds, env_indices)
+        obs = np.concatenate([self.observations[batch_inds, env_indices], belief], axis=1)
+        next_obs = np.concatenate([self.next_observations[batch_inds, env_indices], next_belief], axis=1)
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        data = (obs, self.actions[batch_inds, env_indices], next_obs, dones.reshape(-1, 1),
+                self.rewards[batch_inds, env_indices].reshape(-1, 1))
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+
+class VAECallback(BaseCallback):
+    """Runs the method's VAE updates every ``update_every`` env steps and links the SAC buffer's encoder."""
+
+    def __init__(self, method: VariBAD) -> None:
+        super().__init__()
+        self.method = method
+        self._last = 0
+
+    def _on_training_start(self) -> None:
+        buffer = getattr(self.model, "replay_buffer", None)
+        if isinstance(buffer, BeliefReplayBuffer):
+            buffer.encoder = self.method.vae.encoder
+        self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.method.config.update_every:
+            self._last = self.num_timesteps
+            losses = self.method.train_vae()
+            for k, v in losses.items():
+                self.logger.record(f"vae/{k}", v)
+        return True
+
+
+class VariBAD(Method):
+    """VariBAD (Zintgraf et al., 2020): a policy on the state and the VAE's belief, detached from the RL loss."""
+
+    name = "varibad"
+    config_model = VariBADConfig
+    config: VariBADConfig
+
+    def __init__(self, config: VariBADConfig, *, spec: EnvSpec, seed: int = 0) -> None:
+        super().__init__(config, spec=spec, seed=seed)
+        torch.manual_seed(seed)
+        self.vae = VariBADVAE(spec, config)
+        if not (config.decode_reward or config.decode_state):
+            raise ConfigError("VariBAD needs a decoder: set method.decode_reward or method.decode_state to true")
+        self.optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.learning_rate)
+        self.store = TrialStore(config.buffer_trials)
+        self.rng = np.random.default_rng(seed)
+        self.updates = 0
+
+    @property
+    def trial_length(self) -> int:
+        return self.config.episodes_per_trial * self.spec.horizon
+
+    def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
+        return BeliefObservation(venv, self.spec, self.vae.encoder, self.store if training else None)
+
+    def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
+        if agent.on_policy:  # PPO keeps the beliefs seen when acting: detached, as in the original
+            return {}
+        layout = WindowLayout.of(self.spec, self.trial_length)
+        return {"algo_kwargs": {"replay_buffer_class": BeliefReplayBuffer,
+                                "replay_buffer_kwargs": {"layout": layout,
+                                                         "latent_dim": self.config.latent_dim}}}
+
+    def callbacks(self) -> list[BaseCallback]:
+        return [VAECallback(self)]
+
+    def train_vae(self) -> dict[str, float]:
+        """``config.updates`` ELBO gradient steps on trials of the store; the mean losses (empty if no trial yet)."""
+        if not len(self.store):
+            return {}
+        sums: dict[str, float] = {}
+        for _ in range(self.config.updates):
+            rows, lengths = self.store.sample(self.config.batch_trials, self.rng)
+            losses = self.vae.losses(rows, lengths)
+            if not torch.isfinite(losses["total"]):
+                raise TrainingDivergedError(f"VariBAD's VAE loss became {losses['total'].item()} after "
+                                            f"{self.updates} updates; lower method.learning_rate")
+            self.optimizer.zero_grad()
+            losses["total"].backward()
+            self.optimizer.step()
+            self.updates += 1
+            self.vae.encoder.version = self.updates  # invalidates beliefs cached by BeliefReplayBuffer
+            for k, v in losses.items():
+                sums[k] = sums.get(k, 0.0) + float(v.detach()) / self.config.updates
+        return sums
+
+    def state_dict(self) -> dict[str, Any]:
+        """The VAE, its optimiser and counters. The trial store is data, not learned state: a resumed run
+        refills it from the trials it plays (as SB3 refills a replay buffer that was not saved)."""
+        return {"vae": self.vae.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "updates": self.updates, "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.vae.load_state_dict(state["vae"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])
+        self.vae.encoder.version = self.updates
+        self.rng.bit_generator.state = state["rng"]

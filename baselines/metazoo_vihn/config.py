@@ -1,0 +1,16 @@
+"""VI-HN's config: VariBAD's (the encoder and its ELBO, unchanged) plus the hypernetwork of Beck et al.
+(2022/2023; jacooba/hyper)."""
+
+from __future__ import annotations
+
+from metazoo_varibad.config import VariBADConfig
+from pydantic import Field
+
+
+class VIHNConfig(VariBADConfig):
+    """VariBAD's VAE settings, and the hypernetwork that turns the belief into the actor and the critic."""
+
+    task_embed_dim: int = Field(25, gt=0, description="The belief [mean, logvar] is embedded (linear + ReLU) to "
+                                "this size before the hypernetwork's heads (policy_latent_embedding_dim, 25).")
+    hyper_layers: list[int] = Field([], description="Further hidden layers of the hypernetwork "
+                                    "(hypernet_layers=[] in the original).")

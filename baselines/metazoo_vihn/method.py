@@ -1,0 +1,28 @@
+"""VI-HN as a metazoo method: VariBAD's encoder, trained by its ELBO only, gives a belief that a
+hypernetwork turns into the actor and the critic; the base networks see the state only."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from metazoo_rnnhn.networks import hyper_kwargs
+from metazoo_varibad.method import VariBAD
+
+from metazoo.interfaces import AgentInfo
+from metazoo_vihn.config import VIHNConfig
+
+
+class VIHN(VariBAD):
+    """VI-HN (Beck et al., 2022): VariBAD's belief (detached) -> 25-d embedding -> hypernetwork -> actor / critic."""
+
+    name = "vi-hn"
+    config_model = VIHNConfig
+    config: VIHNConfig
+
+    def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
+        kwargs = super().agent_kwargs(agent)
+        hyper = hyper_kwargs(agent.on_policy, self.spec.obs_dim, [self.config.task_embed_dim,
+                                                                  *self.config.hyper_layers])
+        kwargs.setdefault("algo_kwargs", {}).update(hyper["algo_kwargs"])
+        kwargs["policy_kwargs"] = hyper["policy_kwargs"]
+        return kwargs

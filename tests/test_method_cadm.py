@@ -1,0 +1,127 @@
+"""CaDM: its context at step t is a function of the episode's transitions before t only; its training
+samples pair K past pairs with the M next transitions of the same episode; it runs through the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from metazoo_cadm.config import CadmConfig
+from metazoo_cadm.method import Cadm, ModelData
+
+from metazoo import plugins
+from metazoo.cli import main
+from metazoo.datasets import TransitionDataset
+from metazoo.envs import make_vec_env, spec_of
+from metazoo.interfaces import EnvSpec
+from metazoo.testing import check_method
+
+SMALL = CadmConfig(context_hidden=[16, 8], dynamics_hidden=[16, 16], ensemble_size=2, offline_steps=200,
+                   epochs=1, batch_size=16)
+
+
+def _cartpole():
+    family = plugins.registry().get("task_sampler", "cartpole")
+    sampler = family(family.config_model())
+    return sampler, spec_of(sampler, "continuous")
+
+
+def test_context_at_step_t_uses_only_this_episodes_transitions_before_t():
+    sampler, spec = _cartpole()
+    method = Cadm(SMALL, spec=spec, seed=0)
+    arm = method.arm
+    torch.manual_seed(1)
+    with torch.no_grad():  # non-trivial standardisation, so that a misplaced row changes the context
+        arm.delta_mean.uniform_(-0.1, 0.1)
+        arm.act_mean.fill_(0.3)
+        arm.act_std.fill_(2.0)
+    n_envs, k, o = 2, SMALL.history_length, spec.obs_dim
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=n_envs,
+                                        action_kind="continuous", seed=3), training=True)
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    episode: list[list[np.ndarray]] = [[] for _ in range(n_envs)]  # (delta s, a) pairs of the current episode
+    resets = checked = 0
+    for _ in range(80):
+        for i in range(n_envs):
+            pairs = episode[i][-k:]
+            window = np.zeros((1, k, o + 1), dtype=np.float32)
+            mask = np.zeros((1, k), dtype=np.float32)
+            if pairs:
+                window[0, :len(pairs)] = np.stack(pairs)
+                mask[0, :len(pairs)] = 1
+            expected = arm.contexts(torch.as_tensor(window), torch.as_tensor(mask))[0, 0].detach().numpy()
+            assert np.allclose(obs[i, o:], expected, atol=1e-5)
+            checked += 1
+        action = rng.uniform(-1, 1, size=(n_envs, 1)).astype(np.float32)
+        new_obs, _, dones, infos = venv.step(action)
+        for i in range(n_envs):
+            final = infos[i]["terminal_observation"][:o] if dones[i] else new_obs[i, :o]
+            episode[i].append(np.concatenate([final - obs[i, :o], action[i]]))
+            if dones[i]:
+                episode[i] = []
+                resets += 1
+                # the first context of an episode is the empty-history context, whatever came before
+                empty = arm.contexts(torch.zeros(1, k, o + 1), torch.zeros(1, k))[0, 0].detach().numpy()
+                assert np.allclose(new_obs[i, o:], empty, atol=1e-5)
+        obs = new_obs
+    assert resets >= 2 and checked == 160
+
+
+def test_training_samples_pair_past_window_with_next_m_transitions_of_the_same_episode():
+    spec = EnvSpec(obs_dim=1, action_dim=1, action_kind="continuous", horizon=30)
+    n = 30
+    obs = np.arange(n, dtype=np.float32)[:, None]
+    start = np.where(np.arange(n) < 12, 0, 12)  # two episodes: 0..11 and 12..29
+    data = TransitionDataset(spec=spec, obs=obs, actions=10 * obs, rewards=np.zeros(n, dtype=np.float32),
+                             next_obs=obs + 0.5, dones=np.zeros(n, dtype=bool), task=np.zeros(n, dtype=np.int64),
+                             start=start)
+    batch = ModelData(data, history=4, future=3).batch(np.array([[6, 11, 13]]))
+    mask = batch["pairs_mask"][0].numpy()
+    actions = batch["pairs"][0, :, :, 1].numpy()  # the pair's action column (10 x index)
+    assert mask[0].tolist() == [1, 1, 1, 1] and actions[0].tolist() == [20, 30, 40, 50]  # steps 2..5, before 6
+    assert mask[2].tolist() == [1, 0, 0, 0] and actions[2, 0] == 120  # step 12 only: 13's episode began at 12
+    assert np.allclose(batch["pairs"][0, 0, :, 0].numpy(), 0.5)  # delta s
+    assert batch["obs"][0, 0, :, 0].tolist() == [6, 7, 8]  # the M transitions from the start index on
+    assert batch["future_mask"][0, 1].tolist() == [1, 0, 0]  # 12 and 13 belong to the next episode
+    assert batch["future_mask"][0, 0].tolist() == [1, 1, 1]
+
+
+def test_losses_are_forward_plus_half_backward_plus_l2_and_pretraining_freezes():
+    sampler, spec = _cartpole()
+    method = Cadm(SMALL.model_copy(update={"probabilistic": False}), spec=spec)
+    n = 40
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(n, spec.obs_dim)).astype(np.float32)
+    data = TransitionDataset(spec=spec, obs=obs, actions=rng.uniform(-1, 1, (n, 1)).astype(np.float32),
+                             rewards=np.ones(n, dtype=np.float32), next_obs=obs + 0.1, dones=np.zeros(n, dtype=bool),
+                             task=np.zeros(n, dtype=np.int64), start=np.zeros(n, dtype=np.int64))
+    samples = ModelData(data, SMALL.history_length, SMALL.future_length)
+    losses = method.arm.losses(samples.batch(np.arange(8).reshape(2, 4)))
+    expected = losses["forward_mse"] + 0.5 * losses["backward"] + losses["l2"]
+    assert torch.isclose(losses["total"], expected) and torch.isclose(losses["forward"], losses["forward_mse"])
+    method.fit(data)
+    assert not any(p.requires_grad for p in method.arm.parameters())
+
+
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+def test_method_contract(agent):
+    check_method(Cadm, SMALL, agent=agent, steps=48)
+
+
+@pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
+                                               ("ppo", "cartpole")])
+def test_cli_smoke(tmp_path, agent, family):
+    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
+                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
+    sets = ["experiment.total_steps=600", "experiment.eval_every=10000", "experiment.eval_episodes=1",
+            "experiment.checkpoint_every=100000", "method.offline_steps=200", "method.epochs=1",
+            "method.ensemble_size=2", "method.dynamics_hidden=[32,32]", "agent.net_arch=[16]", *agent_sets]
+    args = ["train", "--method", "cadm", "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
+            "--quiet"]
+    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
+    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert results["env_steps"]["offline"] == 200 and results["env_steps"]["total"] >= 600
+    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())

@@ -1,0 +1,114 @@
+"""RNN-HN: Bias-HyperInit, generated networks in the PPO / SAC policies, end-to-end encoder, CLI smoke runs."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from metazoo_rnnhn.config import RNNHNConfig
+from metazoo_rnnhn.method import RNNHN
+from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperNetwork, HyperSACPolicy, RecurrentTaskEncoder
+from torch import nn
+
+from metazoo.interfaces import AgentInfo, EnvSpec
+from metazoo.sequences import WindowLayout
+from metazoo.testing import check_method
+from tests.test_method_varibad import run_smoke
+
+SMALL = RNNHNConfig(history_length=6, hidden_size=16, task_embed_dim=5)
+
+
+def test_hypernetwork_gives_the_same_base_network_for_any_embedding_at_init():
+    torch.manual_seed(0)
+    hn = HyperNetwork(3, 25, [8, 8], 2, trunk=[12])
+    e1, e2 = torch.randn(1, 25), 5 * torch.randn(1, 25)
+    for (w1, b1), (w2, b2) in zip(hn.base_parameters(e1), hn.base_parameters(e2), strict=True):
+        assert torch.equal(w1, w2) and torch.equal(b1, b2)
+    x = torch.randn(1, 3)
+    assert torch.equal(hn(x, e1), hn(x, e2))
+    weight, bias = hn.base_parameters(e1)[0]
+    fresh = nn.Linear(3, 8)  # the generated layer is initialised like a plain one: |w| <= 1/sqrt(fan_in)
+    assert weight.abs().max() <= 1 / np.sqrt(3) and weight.std() > 0.1 * fresh.weight.std()
+    with torch.no_grad():  # once the heads learn, the embedding matters
+        for head in hn.heads:
+            head.weight.normal_()
+    assert not torch.allclose(hn(x, e1), hn(x, e2))
+
+
+def test_batched_generated_layers_equal_a_loop_of_plain_linear_layers():
+    torch.manual_seed(1)
+    hn = HyperNetwork(3, 4, [5], 2, activation=nn.Tanh)
+    with torch.no_grad():
+        for head in hn.heads:
+            head.weight.normal_()
+    x, e = torch.randn(6, 3), torch.randn(6, 4)
+    (w1, b1), (w2, b2) = hn.base_parameters(e)
+    loop = torch.stack([w2[i] @ torch.tanh(w1[i] @ x[i] + b1[i]) + b2[i] for i in range(6)])
+    assert torch.allclose(hn(x, e), loop, atol=1e-5)
+
+
+def _spaces(obs_dim: int, embed: int):
+    return (gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim + embed,), dtype=np.float32),
+            gym.spaces.Box(-1, 1, shape=(1,), dtype=np.float32))
+
+
+def test_ppo_and_sac_policies_ignore_the_embedding_at_init_and_have_no_plain_heads():
+    torch.manual_seed(2)
+    obs_space, act_space = _spaces(3, 4)
+    obs = torch.randn(2, 7)
+    obs[1, :3] = obs[0, :3]  # same state, different embeddings
+    ppo = HyperActorCriticPolicy(obs_space, act_space, lambda _: 1e-3, net_arch=[8], state_dim=3)
+    assert isinstance(ppo.action_net, nn.Identity) and isinstance(ppo.value_net, nn.Identity)
+    dist = ppo.get_distribution(obs)
+    assert torch.allclose(dist.distribution.mean[0], dist.distribution.mean[1])
+    values = ppo.predict_values(obs)
+    assert torch.allclose(values[0], values[1])
+    sac = HyperSACPolicy(obs_space, act_space, lambda _: 1e-3, net_arch=[8], state_dim=3)
+    mean, log_std, _ = sac.actor.get_action_dist_params(obs)
+    assert torch.allclose(mean[0], mean[1]) and torch.allclose(log_std[0], log_std[1])
+    q1, q2 = sac.critic(obs, torch.zeros(2, 1))
+    assert torch.allclose(q1[0], q1[1]) and torch.allclose(q2[0], q2[1]) and not torch.allclose(q1, q2)
+    assert not any(isinstance(m, nn.Linear) and m.in_features == 7 + 1 for m in sac.critic.modules())  # no plain Q
+
+
+def test_rl_loss_reaches_the_recurrent_encoder_through_the_hypernetwork():
+    torch.manual_seed(3)
+    spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
+    layout = WindowLayout.of(spec, 4)
+    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=5, hidden_size=8)
+    policy = HyperActorCriticPolicy(layout.space(), gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8],
+                                    state_dim=3, features_extractor_class=RecurrentTaskEncoder,
+                                    features_extractor_kwargs={"spec": spec, "length": 4, "embed_dim": 5,
+                                                               "hidden_size": 8})
+    obs = torch.as_tensor(layout.join(np.random.randn(2, 3), np.random.randn(2, 4, spec.transition_dim),
+                                      np.array([[1, 1, 0, 0], [1, 1, 1, 1]])))
+    with torch.no_grad():  # after some learning the heads are non-zero; at init the embedding gets no gradient
+        for head in policy.mlp_extractor.policy_net.net.heads:
+            head.weight.normal_(0, 0.1)
+    _, log_prob, _ = policy.evaluate_actions(obs, torch.zeros(2, 1))
+    log_prob.sum().backward()
+    assert policy.features_extractor.rnn.gru.weight_hh_l0.grad.abs().sum() > 0
+    assert encoder.features_dim == 3 + 5
+
+
+def test_method_wiring_per_agent():
+    spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
+    method = RNNHN(SMALL, spec=spec)
+    ppo = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))
+    sac = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))
+    assert ppo["algo_kwargs"]["policy"] is HyperActorCriticPolicy and "replay_buffer_class" not in ppo["algo_kwargs"]
+    assert sac["algo_kwargs"]["policy"] is HyperSACPolicy
+    assert sac["algo_kwargs"]["replay_buffer_kwargs"]["layout"].length == 6
+
+
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+def test_method_contract(agent):
+    check_method(RNNHN, SMALL, agent=agent, steps=48)
+
+
+@pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
+                                               ("ppo", "cartpole")])
+def test_cli_smoke(tmp_path, agent, family):
+    cheap = ["agent.train_freq=4"] if agent == "sac" else []  # three GRUs per SAC update: fewer updates
+    run_smoke(tmp_path, "rnn-hn", agent, family, "method.history_length=4", "method.hidden_size=8", *cheap)

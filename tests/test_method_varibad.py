@@ -1,0 +1,174 @@
+"""VariBAD: the sequential KL, the trial-long belief, re-encoding in the SAC buffer, and CLI smoke runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from metazoo_varibad.config import VariBADConfig
+from metazoo_varibad.method import BeliefObservation, BeliefReplayBuffer, TrialStore, VariBAD
+from metazoo_varibad.networks import BeliefEncoder, VariBADVAE, gaussian_kl, kl_to_previous
+from torch.distributions import Normal, kl_divergence
+
+from metazoo import plugins
+from metazoo.cli import main
+from metazoo.envs import make_vec_env, spec_of
+from metazoo.interfaces import AgentInfo
+from metazoo.testing import check_method
+
+SMALL = VariBADConfig(latent_dim=3, hidden_size=16, batch_trials=2, subsample_elbos=5, subsample_decodes=5,
+                      update_every=16, decode_state=True)
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    sampler = plugins.registry().get("task_sampler", "pendulum")(
+        plugins.registry().get("task_sampler", "pendulum").config_model())
+    return sampler, spec_of(sampler, "continuous")
+
+
+def test_kl_to_previous_posterior_matches_the_analytic_gaussian_formula():
+    torch.manual_seed(0)
+    mean, logvar = torch.randn(2, 4, 3), torch.randn(2, 4, 3)
+    kl = kl_to_previous(mean, logvar)
+    std = torch.exp(0.5 * logvar)
+    expected = kl_divergence(Normal(mean[:, 1:], std[:, 1:]), Normal(mean[:, :-1], std[:, :-1])).sum(-1)
+    first = kl_divergence(Normal(mean[:, 0], std[:, 0]), Normal(torch.zeros(3), torch.ones(3))).sum(-1)
+    assert torch.allclose(kl[:, 1:], expected, atol=1e-5) and torch.allclose(kl[:, 0], first, atol=1e-5)
+    # closed form by hand for one pair: 0.5 (log s_p^2/s_q^2 - 1 + s_q^2/s_p^2 + (m_q - m_p)^2 / s_p^2)
+    by_hand = 0.5 * (np.log(4.0) - 1 + 0.25 + 1.0 / 4.0)
+    got = gaussian_kl(torch.tensor([1.0]), torch.tensor([0.0]), torch.tensor([0.0]), torch.log(torch.tensor([4.0])))
+    assert abs(float(got) - by_hand) < 1e-6
+
+
+def test_elbo_kl_term_sums_the_kl_of_every_prefix_when_not_subsampled(pendulum):
+    _, spec = pendulum
+    torch.manual_seed(1)
+    vae = VariBADVAE(spec, SMALL.model_copy(update={"subsample_elbos": 0, "subsample_decodes": 0}))
+    rows, lengths = torch.randn(2, 6, spec.transition_dim), torch.tensor([6, 4])
+    losses = vae.losses(rows, lengths)
+    mean, logvar = vae.encoder.prefix_beliefs(rows)
+    kl = kl_to_previous(mean, logvar)
+    expected = (kl[0, :7].sum() + kl[1, :5].sum()) / 2  # prefixes 0..T of each trial, mean over trials
+    assert torch.isclose(losses["kl"], expected, atol=1e-5)
+    assert torch.isclose(losses["total"], losses["reward"] + losses["state"] + 0.1 * losses["kl"], atol=1e-4)
+
+
+def test_belief_survives_an_episode_boundary_inside_a_trial_but_not_a_task_change(pendulum):
+    sampler, spec = pendulum
+    torch.manual_seed(2)
+    encoder = BeliefEncoder(spec, latent_dim=3, hidden_size=16)
+    store = TrialStore(10)
+    venv = BeliefObservation(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=1, action_kind="continuous",
+                                          episodes_per_trial=2, seed=0), spec, encoder, store)
+    prior = torch.cat(encoder.belief(torch.zeros(16)), -1).detach().numpy()
+    obs = venv.reset()
+    assert np.allclose(obs[0, spec.obs_dim:], prior)
+    rng = np.random.default_rng(0)
+    boundaries = []
+    for t in range(2 * sampler.horizon):
+        obs, _, done, infos = venv.step(rng.uniform(-2, 2, size=(1, 1)).astype(np.float32))
+        assert infos[0]["trial_step"] == t
+        if done[0]:
+            boundaries.append((infos[0]["trial_done"], obs[0, spec.obs_dim:].copy(), venv.history.hidden.clone()))
+            if not infos[0]["trial_done"]:
+                assert len(store) == 0  # the trial is still open
+    (mid_done, mid_belief, mid_hidden), (end_done, end_belief, end_hidden) = boundaries
+    assert not mid_done and end_done
+    assert not np.allclose(mid_belief, prior, atol=1e-3) and mid_hidden.abs().sum() > 0  # kept across the episode
+    assert np.allclose(end_belief, prior) and end_hidden.abs().sum() == 0  # reset at the task change
+    assert len(store) == 1 and store.trials[0].shape == (2 * sampler.horizon, spec.transition_dim)
+    # the incremental hidden state equals one GRU pass over the stored trial
+    rows = torch.as_tensor(store.trials[0])[None, : sampler.horizon]
+    assert torch.allclose(encoder.rnn(rows)[0, -1], mid_hidden[0], atol=1e-5)
+
+
+def test_sac_buffer_reencodes_beliefs_with_the_current_encoder(pendulum):
+    sampler, spec = pendulum
+    torch.manual_seed(3)
+    method = VariBAD(SMALL, spec=spec, seed=0)
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
+                                        episodes_per_trial=2, seed=1), training=True)
+    kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["algo_kwargs"]
+    buffer = BeliefReplayBuffer(1000, venv.observation_space, venv.action_space, "cpu", n_envs=2,
+                                **kwargs["replay_buffer_kwargs"])
+    buffer.encoder = method.vae.encoder
+    rng = np.random.default_rng(1)
+    obs, seen, seen_next = venv.reset(), [], []
+    for _ in range(230):  # crosses an episode boundary inside the trial
+        action = rng.uniform(-1, 1, size=(2, 1)).astype(np.float32)  # low=-2, high=2: env action = 2 x
+        new_obs, reward, done, infos = venv.step(2 * action)
+        nxt = new_obs.copy()
+        for i in np.flatnonzero(done):
+            nxt[i] = infos[i]["terminal_observation"]
+        buffer.add(obs, nxt, action, reward, done, infos)
+        seen.append(obs.copy())
+        seen_next.append(nxt.copy())
+        obs = new_obs
+    assert buffer.observations.shape[-1] == spec.obs_dim  # no belief or window stored per transition
+    inds = np.array([0, 5, 199, 200, 229])
+    np.random.seed(4)
+    samples = buffer._get_samples(inds)
+    np.random.seed(4)
+    envs = np.random.randint(0, high=2, size=(len(inds),))
+    expected = np.stack([seen[t][e] for t, e in zip(inds, envs, strict=True)])
+    expected_next = np.stack([seen_next[t][e] for t, e in zip(inds, envs, strict=True)])
+    assert np.allclose(samples.observations.numpy(), expected, atol=1e-5)
+    assert np.allclose(samples.next_observations.numpy(), expected_next, atol=1e-5)
+    with torch.no_grad():  # a VAE update: cached beliefs go stale and are recomputed with the new weights
+        for p in method.vae.encoder.parameters():
+            p.add_(0.1)
+    method.vae.encoder.version += 1
+    np.random.seed(4)
+    fresh = buffer._get_samples(inds).observations.numpy()
+    assert not np.allclose(fresh[:, spec.obs_dim:], expected[:, spec.obs_dim:], atol=1e-3)
+    e, t = envs[2], inds[2]
+    rows, _ = buffer._windows(np.array([t - 1]), np.array([e]), np.array([t]))
+    with torch.no_grad():
+        direct = method.vae.encoder.flat_beliefs(torch.as_tensor(rows))[0, t].numpy()
+    assert np.allclose(fresh[2, spec.obs_dim:], direct, atol=1e-5)
+
+
+def test_vae_trains_from_its_store_and_state_round_trips(pendulum):
+    _, spec = pendulum
+    method = VariBAD(SMALL, spec=spec, seed=0)
+    assert method.train_vae() == {}
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        method.store.add(rng.normal(size=(20, spec.transition_dim)).astype(np.float32))
+    first = method.train_vae()["total"]
+    for _ in range(30):
+        last = method.train_vae()["total"]
+    assert method.updates == 31 and method.vae.encoder.version == 31 and np.isfinite(last)
+    copy = VariBAD(SMALL, spec=spec, seed=5)
+    copy.load_state_dict(method.state_dict())
+    assert copy.updates == 31 and copy.vae.encoder.version == 31 and first > 0
+    probe = torch.randn(1, 4, spec.transition_dim)
+    assert torch.equal(copy.vae.encoder.flat_beliefs(probe), method.vae.encoder.flat_beliefs(probe))
+
+
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+def test_method_contract(agent):
+    check_method(VariBAD, SMALL, agent=agent, steps=48)
+
+
+@pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
+                                               ("ppo", "cartpole")])
+def test_cli_smoke(tmp_path, agent, family):
+    run_smoke(tmp_path, "varibad", agent, family)
+
+
+def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> None:
+    """A tiny ``metazoo train`` run of ``method``; shared by the VI-HN and RNN-HN tests."""
+    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
+                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
+    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
+            "experiment.checkpoint_every=100000", "agent.net_arch=[16]", *agent_sets, *extra]
+    args = ["train", "--method", method, "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
+            "--quiet"]
+    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
+    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert results["env_steps"]["total"] >= 400
+    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
