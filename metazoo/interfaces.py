@@ -347,6 +347,11 @@ class Method(Component):
         """Offline phase before policy learning. Returns the env transitions it consumed."""
         return 0
 
+    @property
+    def extra_env_steps(self) -> int:
+        """Env transitions the method took itself during policy learning, unseen by the agent (probes)."""
+        return 0
+
     @abstractmethod
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         """The observation pipeline between the env and the agent."""

@@ -179,6 +179,7 @@ class Trainer:
         if state.get("agent_saved"):
             self.agent.load(str(path))
         self.run_dir.truncate_metrics(int(state["metrics_lines"]))
+        self.run_dir.remove_stale_checkpoints()  # folders of writes a kill interrupted
         self.checkpointed_steps = int(state["policy_steps"])
         self.run_dir.log({"phase": "resume", "policy_steps": self.checkpointed_steps,
                           "checkpoint": path.name})
@@ -326,7 +327,8 @@ class Trainer:
             "family": self.exp.family_cls.name, "preset": s.preset, "seed": s.seed,
             "metric": self.sampler.metric,
             "env_steps": {"offline": self.offline_steps, "policy": policy_steps,
-                          "total": self.offline_steps + policy_steps},
+                          "method": self.method.extra_env_steps,
+                          "total": self.offline_steps + policy_steps + self.method.extra_env_steps},
             "eval_episodes": s.eval_episodes,
             "regimes": regimes,
             "wall_time_s": round(wall_time, 1),

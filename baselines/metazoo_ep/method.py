@@ -135,6 +135,11 @@ class Ep(Method):
         self.counter = ProbeCounter()
         self.pretrained = False
 
+    @property
+    def extra_env_steps(self) -> int:
+        """Probing steps taken during policy learning (the agent does not see them; they count)."""
+        return self.counter.steps
+
     # --- pretraining --------------------------------------------------------------------------
     def pretrain(self, ctx: PretrainContext) -> int:
         if self.pretrained:
