@@ -76,9 +76,11 @@ def cmd_list(args: argparse.Namespace) -> int:
         cls = reg.get("agent", name)
         print(f"  {name:12s} actions: {', '.join(cls.action_kinds):21s} {_doc(cls)}")
     print("families:")
-    for name in reg.names("task_sampler"):
+    families = reg.names("task_sampler")
+    width = max(map(len, families), default=0)
+    for name in families:
         cls = reg.get("task_sampler", name)
-        print(f"  {name:24s} actions: {', '.join(cls.action_kinds):21s} {_doc(cls)}")
+        print(f"  {name:{width}s} actions: {', '.join(cls.action_kinds):21s} {_doc(cls)}")
     for kind, label in (("encoder", "encoders"), ("arm", "ARMs")):
         if reg.names(kind):
             print(f"{label}:")

@@ -1,0 +1,19 @@
+# EMERALD on HalfCheetah (direction): the paper's Tables 10 and 11, HalfCheetah (Dir) column.
+method:
+  latent_dim: 10
+  context_dim: 4
+  hidden_dim: 128
+  reward_hidden_dim: 128
+  history_length: 100
+  learning_rate: 0.0001
+  weight_decay: 0.00001
+  beta: 0.01
+  offline_tasks: 2
+  batch_size: 256
+presets:
+  paper:
+    # 2 tasks x 100k random-policy transitions (Table 11 'Samples per Task'), 300 epochs.
+    method: {offline_steps: 200000, epochs: 300}
+    agent: {learning_rate: 0.0001, gamma: 0.95}
+  cpu:
+    method: {offline_steps: 5000, epochs: 20}

@@ -1,0 +1,15 @@
+# HalfCheetah (direction): budgets and the agent settings every method shares on this family.
+# paper: Appendix M (5M transitions in total, offline data included). cpu: minutes on 2 cores
+# (4 evaluation episodes per regime: two per direction).
+agents:
+  sac: {learning_rate: 0.0003, gamma: 0.99}
+  ppo: {learning_rate: 0.0003, gamma: 0.99, n_envs: 4, n_steps: 512, batch_size: 64}
+presets:
+  paper:
+    experiment: {total_steps: 5000000, eval_every: 100000, checkpoint_every: 100000, eval_episodes: 10}
+    agents:
+      sac: {learning_starts: 10000}
+  cpu:
+    agents:
+      sac: {buffer_size: 50000}
+    experiment: {total_steps: 30000, eval_every: 10000, checkpoint_every: 10000, eval_episodes: 4}
