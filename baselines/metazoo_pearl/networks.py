@@ -1,0 +1,162 @@
+"""PEARL's networks: the product-of-Gaussians context encoder and the SB3 policies that share it.
+
+One ``PosteriorEncoder`` per policy, owned by the policy. Every features extractor the policy builds
+(SAC: actor, critic, critic target; PPO: policy and value) reads the window through it, without owning
+it, and returns ``[s | z]`` with z ~ q(z | c) by reparameterisation. The actor's z is detached; the
+critic's (value function's) z carries the gradient of the critic loss plus ``kl_weight`` x KL to the
+prior, which ``_add_to_backward`` adds in the same backward pass: the encoder is trained by exactly
+``critic_loss + kl_weight * KL`` through the critic's optimiser, as in PEARL, without touching SB3's losses.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
+from stable_baselines3.sac.policies import Actor, SACPolicy
+from torch import nn
+from torch.nn import functional as F
+
+from metazoo.sequences import WindowLayout
+
+
+class PosteriorEncoder(nn.Module):
+    """q(z | c) = prod_n N(mu_n, var_n): an MLP maps each context row to one Gaussian factor.
+
+    The product of the valid rows' factors is Gaussian with precision ``sum_n 1 / var_n`` and mean
+    ``var * sum_n mu_n / var_n``; an empty context gives the prior N(0, I) (PEARL, Eq. 4 and App. A).
+    """
+
+    def __init__(self, *, input_dim: int, latent_dim: int, hidden: list[int], min_variance: float = 1e-7) -> None:
+        super().__init__()
+        self.input_dim = input_dim
+        self.latent_dim = latent_dim
+        self.min_variance = min_variance
+        self.net = nn.Sequential(*create_mlp(input_dim, 2 * latent_dim, list(hidden), nn.ReLU))
+
+    def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
+        params = self.net(rows[..., : self.input_dim])
+        mu, raw = params.split(self.latent_dim, dim=-1)
+        return mu, F.softplus(raw).clamp(min=self.min_variance)
+
+    def forward(self, window: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) of q(z | c), each (B, latent_dim), for windows (B, H, D) and masks (B, H)."""
+        mu_n, var_n = self.factors(window)
+        m = mask.unsqueeze(-1)
+        precision = (m / var_n).sum(dim=1)
+        has_context = mask.sum(dim=1, keepdim=True) > 0
+        var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
+        mean = torch.where(has_context, var * (m * mu_n / var_n).sum(dim=1), torch.zeros_like(precision))
+        return mean, var
+
+
+def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
+    """KL(N(mean, var) || N(0, I)) per row, summed over latent dimensions."""
+    return 0.5 * (var + mean.pow(2) - 1.0 - var.log()).sum(dim=-1)
+
+
+class _AddToBackward(torch.autograd.Function):
+    """Identity on ``x``; in the backward pass, ``penalty`` (a scalar) receives gradient 1.
+
+    Any loss computed from the output thus has the gradient of ``loss + penalty`` w.r.t. whatever
+    ``penalty`` depends on, while its value (and SB3's logged losses) stay unchanged.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
+        return x.clone()
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return grad, grad.new_ones(())
+
+
+def _add_to_backward(x: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
+    return _AddToBackward.apply(x, penalty)
+
+
+class PearlExtractor(BaseFeaturesExtractor):
+    """``[s | window | mask]`` -> ``[s | z]``, z ~ q(z | c) by reparameterisation.
+
+    ``detach=True`` (the actor's extractor): z carries no gradient. Otherwise (the critic's) the
+    critic loss trains the encoder, and ``kl_weight`` x mean KL(q(z|c) || N(0, I)) joins its gradient.
+    The encoder is held as a plain attribute, not a submodule: it belongs to the policy, and SAC's
+    Polyak update must not average it with itself.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Box, *, layout: WindowLayout, encoder: PosteriorEncoder,
+                 kl_weight: float, detach: bool = False) -> None:
+        super().__init__(observation_space, features_dim=layout.obs_dim + encoder.latent_dim)
+        self.layout = layout
+        object.__setattr__(self, "encoder", encoder)
+        self.kl_weight = kl_weight
+        self.detach = detach
+
+    def posterior(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(state, mean, variance) of a batch of windowed observations."""
+        state, window, mask = self.layout.split(observations)
+        mean, var = self.encoder(window, mask)
+        return state, mean, var
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        if self.detach:
+            with torch.no_grad():
+                state, mean, var = self.posterior(observations)
+                return torch.cat([state, mean + var.sqrt() * torch.randn_like(mean)], dim=1)
+        state, mean, var = self.posterior(observations)
+        features = torch.cat([state, mean + var.sqrt() * torch.randn_like(mean)], dim=1)
+        if torch.is_grad_enabled() and self.kl_weight > 0:
+            features = _add_to_backward(features, self.kl_weight * kl_to_prior(mean, var).mean())
+        return features
+
+
+class _SharedEncoderPolicy:
+    """Mixin for SB3 policies: builds the policy's ``context_encoder`` once and hands it to every extractor."""
+
+    context_encoder_kwargs: dict[str, Any]
+    context_encoder: PosteriorEncoder
+
+    def make_features_extractor(self) -> BaseFeaturesExtractor:
+        if "context_encoder" not in self._modules:  # type: ignore[attr-defined]
+            self.context_encoder = PosteriorEncoder(**self.context_encoder_kwargs)
+        return self.features_extractor_class(  # type: ignore[attr-defined]
+            self.observation_space, encoder=self.context_encoder, **self.features_extractor_kwargs,  # type: ignore[attr-defined]
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()  # type: ignore[misc]
+        data["context_encoder_kwargs"] = self.context_encoder_kwargs
+        return data
+
+
+class PearlSACPolicy(_SharedEncoderPolicy, SACPolicy):
+    """SAC's policy with PEARL's encoder: trained by the critic's optimiser, detached for the actor."""
+
+    def __init__(self, *args: Any, context_encoder_kwargs: dict[str, Any], **kwargs: Any) -> None:
+        self.context_encoder_kwargs = dict(context_encoder_kwargs)
+        kwargs["share_features_extractor"] = False
+        super().__init__(*args, **kwargs)
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        actor = super().make_actor(features_extractor)
+        actor.features_extractor.detach = True
+        return actor
+
+    def _build(self, lr_schedule: Any) -> None:
+        super()._build(lr_schedule)
+        params = list(self.critic.parameters()) + list(self.context_encoder.parameters())
+        self.critic.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
+
+
+class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
+    """PPO's policy with PEARL's encoder: trained by the value loss (plus the KL), detached for the policy."""
+
+    def __init__(self, *args: Any, context_encoder_kwargs: dict[str, Any], **kwargs: Any) -> None:
+        self.context_encoder_kwargs = dict(context_encoder_kwargs)
+        kwargs["share_features_extractor"] = False
+        super().__init__(*args, **kwargs)
+        self.pi_features_extractor.detach = True

@@ -1,0 +1,140 @@
+"""PEARL: the product-of-Gaussians posterior, the KL in the critic's gradient, the wiring into SAC / PPO."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from metazoo_agents.agent import PPOAgent, SACAgent
+from metazoo_pearl.config import PearlConfig
+from metazoo_pearl.method import Pearl
+from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior
+
+from metazoo.cli import main
+from metazoo.interfaces import AgentInfo
+from metazoo.sequences import WindowLayout
+from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
+
+SMALL = PearlConfig(latent_dim=3, encoder_hidden=[16], context_size=4)
+
+
+def _gauss_logpdf(z: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    return -0.5 * (np.log(2 * np.pi * var) + (z - mean) ** 2 / var)
+
+
+def test_posterior_is_the_closed_form_product_of_gaussians_and_empty_context_is_the_prior():
+    torch.manual_seed(0)
+    enc = PosteriorEncoder(input_dim=6, latent_dim=2, hidden=[8])
+    window = torch.randn(3, 5, 6)
+    mask = torch.tensor([[1, 1, 1, 0, 0], [1, 1, 1, 1, 1], [0, 0, 0, 0, 0]], dtype=torch.float32)
+    with torch.no_grad():
+        mean, var = enc(window, mask)
+        mu_n, var_n = (t.double().numpy() for t in enc.factors(window))
+    mean, var = mean.double().numpy(), var.double().numpy()
+    for b, n in ((0, 3), (1, 5)):
+        precision = (1.0 / var_n[b, :n]).sum(axis=0)
+        assert np.allclose(var[b], 1.0 / precision, rtol=1e-5)
+        assert np.allclose(mean[b], (mu_n[b, :n] / var_n[b, :n]).sum(axis=0) / precision, rtol=1e-5, atol=1e-6)
+        # The density itself: log N(z; mean, var) - sum_n log N(z; mu_n, var_n) is the same for every z.
+        z = np.linspace(-3, 3, 7)[:, None]
+        gap = _gauss_logpdf(z, mean[b], var[b]) - _gauss_logpdf(z[:, None], mu_n[b, :n], var_n[b, :n]).sum(axis=1)
+        assert np.allclose(gap, gap[0], atol=1e-6)
+    # Masked rows are ignored: changing them does not move the posterior of a 3-row context.
+    window[0, 3:] += 10.0
+    with torch.no_grad():
+        assert np.allclose(enc(window, mask)[0][0].numpy(), mean[0], atol=1e-6)
+    assert mean[2].tolist() == [0.0, 0.0] and var[2].tolist() == [1.0, 1.0]  # empty context: N(0, I)
+    assert np.allclose(kl_to_prior(torch.zeros(1, 2), torch.ones(1, 2)).numpy(), 0.0)
+
+
+def _extractors(kl_weight: float = 0.1):
+    spec = fake_spec()
+    layout = WindowLayout.of(spec, 4)
+    enc = PosteriorEncoder(input_dim=layout.row_dim, latent_dim=2, hidden=[8])
+    space = layout.space()
+    critic = PearlExtractor(space, layout=layout, encoder=enc, kl_weight=kl_weight)
+    actor = PearlExtractor(space, layout=layout, encoder=enc, kl_weight=kl_weight, detach=True)
+    obs = torch.randn(6, layout.size)
+    obs[:, -4:] = torch.tensor([1.0, 1.0, 0.0, 0.0])
+    return enc, critic, actor, obs, layout
+
+
+def test_critic_gradient_is_critic_loss_plus_weighted_kl_and_the_actor_z_is_detached():
+    torch.manual_seed(1)
+    enc, critic, actor, obs, layout = _extractors(kl_weight=0.1)
+    weights = torch.randn(layout.obs_dim + 2)
+    torch.manual_seed(2)
+    (critic(obs) * weights).sum().backward()
+    got = [p.grad.clone() for p in enc.parameters()]
+    enc.zero_grad()
+    torch.manual_seed(2)  # the same reparameterisation noise
+    state, mean, var = critic.posterior(obs)
+    z = mean + var.sqrt() * torch.randn_like(mean)
+    loss = (torch.cat([state, z], dim=1) * weights).sum() + 0.1 * kl_to_prior(mean, var).mean()
+    loss.backward()
+    for g, p in zip(got, enc.parameters(), strict=True):
+        assert torch.allclose(g, p.grad, atol=1e-6)
+    enc.zero_grad()
+    torch.manual_seed(2)
+    without_kl = PearlExtractor(layout.space(), layout=layout, encoder=enc, kl_weight=0.0)
+    (without_kl(obs) * weights).sum().backward()
+    assert not all(torch.allclose(g, p.grad, atol=1e-4) for g, p in zip(got, enc.parameters(), strict=True))
+    assert not actor(obs).requires_grad  # no actor loss can reach the encoder
+    assert len(list(critic.parameters())) == 0  # the encoder belongs to the policy, not to the extractor
+
+
+def _agent(agent_cls, method: Pearl, **agent_settings):
+    extra = method.agent_kwargs(AgentInfo.of(agent_cls))
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=1), training=True)
+    return agent_cls(small_agent_config(agent_cls, **agent_settings), venv, seed=0, **extra)
+
+
+def test_sac_wiring_one_shared_encoder_trained_only_by_the_critic_optimiser():
+    method = Pearl(SMALL, spec=fake_spec())
+    policy = _agent(SACAgent, method).model.policy
+    enc = policy.context_encoder
+    for net in (policy.actor, policy.critic, policy.critic_target):
+        assert net.features_extractor.encoder is enc
+    assert policy.actor.features_extractor.detach and not policy.critic.features_extractor.detach
+    ids = {id(p) for p in enc.parameters()}
+    critic_params = {id(p) for g in policy.critic.optimizer.param_groups for p in g["params"]}
+    actor_params = {id(p) for g in policy.actor.optimizer.param_groups for p in g["params"]}
+    assert ids <= critic_params and not ids & actor_params
+    assert len(list(policy.critic.parameters())) == len(list(policy.critic_target.parameters()))
+
+
+def test_ppo_encoder_gets_gradient_from_the_value_loss_only():
+    method = Pearl(SMALL, spec=fake_spec())
+    policy = _agent(PPOAgent, method).model.policy
+    obs = torch.as_tensor(method.wrap_env(fake_vec_env("continuous", n_envs=1), training=True).reset())
+    obs = obs.repeat(4, 1)
+    actions = torch.zeros(4, 1)
+    _, log_prob, _ = policy.evaluate_actions(obs, actions)
+    log_prob.sum().backward()
+    assert all(p.grad is None for p in policy.context_encoder.parameters())
+    values, _, _ = policy.evaluate_actions(obs, actions)
+    values.sum().backward()
+    assert all(p.grad is not None for p in policy.context_encoder.parameters())
+
+
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+def test_method_contract(agent):
+    check_method(Pearl, SMALL, agent=agent, steps=48)
+
+
+@pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
+                                               ("ppo", "cartpole")])
+def test_cli_smoke(tmp_path, agent, family):
+    agent_sets = (["agent.learning_starts=200", "agent.batch_size=32"] if agent == "sac"
+                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
+    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
+            "experiment.checkpoint_every=100000", "method.context_size=4", "method.encoder_hidden=[16]",
+            "agent.net_arch=[16]", *agent_sets]
+    args = ["train", "--method", "pearl", "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
+            "--quiet"]
+    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
+    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert results["method"] == "pearl" and results["env_steps"]["policy"] >= 400
+    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
