@@ -102,4 +102,5 @@ def test_layers_apply_in_order():
     assert exp.settings.total_steps == 500_000 and exp.method.epochs == 3000 and exp.agent.learning_rate == 1e-4
     cpu = resolve(method="emerald", agent="sac", family="pendulum", preset="cpu",
                   overrides=["method.epochs=7"])
-    assert cpu.method.epochs == 7 and cpu.method.latent_dim == 8 and cpu.method.learning_rate == 1e-3 and cpu.agent.buffer_size == 50_000
+    assert cpu.method.epochs == 7 and cpu.method.latent_dim == 8 and cpu.method.learning_rate == 1e-3
+    assert cpu.agent.buffer_size == 50_000
