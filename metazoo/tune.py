@@ -155,7 +155,6 @@ def score_of(results: dict[str, Any], metric: str) -> float:
 
 def make_storage(url: str, heartbeat: int) -> Any:
     """An Optuna storage for ``url``: an RDB URL (with heartbeats and retries) or ``journal:PATH``."""
-    import optuna
 
     if url.startswith("journal:") or url.endswith((".journal", ".log")):
         from optuna.storages.journal import JournalFileBackend, JournalStorage
@@ -166,16 +165,32 @@ def make_storage(url: str, heartbeat: int) -> Any:
                           "postgresql://user:password@host/db) nor a journal file (journal:study.journal)")
     engine = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {"pool_pre_ping": True}
     try:
-        return optuna.storages.RDBStorage(
-            url, engine_kwargs=engine, heartbeat_interval=heartbeat,
-            heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
-        )
+        return _rdb_storage(url, engine, heartbeat)
     except (ImportError, ModuleNotFoundError) as exc:
         raise ConfigError(f"--storage {url.split('://')[0]}://...: driver missing ({exc}); for PostgreSQL "
                           "`pip install metazoo[postgres]`") from None
     except Exception as exc:  # SQLAlchemy's connection and URL errors
         raise ConfigError(f"--storage {url.split('@')[-1]}: cannot open it ({type(exc).__name__}: "
                           f"{str(exc).splitlines()[0]}); check the URL and that the server runs") from None
+
+
+def _rdb_storage(url: str, engine: dict[str, Any], heartbeat: int, attempts: int = 5) -> optuna.storages.RDBStorage:
+    """An RDB storage; workers that start together race to create its tables, so the loser retries."""
+    import optuna
+    import sqlalchemy.exc
+
+    for attempt in range(attempts):
+        try:
+            return optuna.storages.RDBStorage(
+                url, engine_kwargs=engine, heartbeat_interval=heartbeat,
+                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
+            )
+        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as exc:
+            racing = "already exists" in str(exc) or "UNIQUE constraint failed: alembic_version" in str(exc)
+            if not racing or attempt == attempts - 1:
+                raise
+            time.sleep(0.5 * (attempt + 1))
+    raise AssertionError("unreachable")
 
 
 def study_record(spec: TuneSpec, exp: Experiment, space: dict, sources: dict) -> dict[str, Any]:

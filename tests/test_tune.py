@@ -14,6 +14,7 @@ from pathlib import Path
 
 import optuna
 import pytest
+import sqlalchemy.exc
 import yaml
 from metazoo_classic.sampler import CartPoleSampler, PendulumSampler
 
@@ -247,7 +248,7 @@ def _kill_mid_trial(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> 
                 continue
             try:
                 trials = optuna.load_study(study_name=spec.study_name, storage=spec.storage).get_trials()
-            except KeyError:
+            except (KeyError, sqlalchemy.exc.SQLAlchemyError):  # not created yet, or being created
                 continue
             done = {t.number: (t.state.name, t.value) for t in trials if t.state.name in ("COMPLETE", "PRUNED")}
             running = [t for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]

@@ -1,0 +1,71 @@
+# ruff: noqa: E501 - the paper's numbers, one row per method as in its tables
+"""The ledger's comparison table: metazoo's runs beside the paper's Table 1 (and Table 2).
+
+    python benchmarks/paper_table.py benchmarks/runs --families pendulum,cartpole
+
+Cells are mean ± std over seeds of each run's regime mean (moderate / extreme), with the number of
+seeds; the paper's numbers (8 seeds, paper budget) stand in the last columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from metazoo.report import collect, load_runs
+
+#: Paper Table 1 (moderate, extreme) and Table 2 (HalfCheetah direction, one number).
+PAPER = {
+    ("ppo", "none"): {"cartpole": (198.2, 187.8), "pendulum": (-1113.2, -1356.8), "halfcheetah-volume": (807.7, 574.0),
+                      "halfcheetah-direction": (-219.7,)},
+    ("ppo", "stacked"): {"cartpole": (197.8, 189.2), "pendulum": (-475.7, -488.2), "halfcheetah-volume": (361.1, 5.7)},
+    ("ppo", "ep"): {"cartpole": (196.3, 184.5), "pendulum": (-374.3, -256.7), "halfcheetah-volume": (895.3, 674.2)},
+    ("ppo", "cadm"): {"cartpole": (197.9, 193.0), "pendulum": (-279.8, -426.4), "halfcheetah-volume": (1224.2, 1021.1)},
+    ("ppo", "varibad"): {"cartpole": (199.1, 192.0), "pendulum": (-318.5, -643.1),
+                         "halfcheetah-volume": (2964.0, 1618.3), "halfcheetah-direction": (2112.5,)},
+    ("ppo", "rmf"): {"cartpole": (198.3, 191.9), "pendulum": (-505.6, -899.3), "halfcheetah-volume": (2303.5, 1037.0)},
+    ("ppo", "vi-hn"): {"cartpole": (197.7, 194.5), "pendulum": (-421.1, -531.3), "halfcheetah-volume": (1882.1, 1167.9)},
+    ("ppo", "rnn-hn"): {"cartpole": (198.7, 193.7), "pendulum": (-444.9, -497.8), "halfcheetah-volume": (1982.9, 984.2)},
+    ("ppo", "emerald"): {"cartpole": (199.1, 199.3), "pendulum": (-312.4, -313.7),
+                         "halfcheetah-volume": (2942.5, 1401.4), "halfcheetah-direction": (2259.9,)},
+    ("sac", "none"): {"cartpole": (199.2, 199.4), "pendulum": (-402.0, -1274.2), "halfcheetah-volume": (1998.3, 177.4),
+                      "halfcheetah-direction": (-173.9,)},
+    ("sac", "pearl"): {"cartpole": (198.0, 187.5), "pendulum": (-645.3, -1136.6), "halfcheetah-volume": (642.1, 462.1)},
+    ("sac", "varibad"): {"cartpole": (194.7, 189.6), "pendulum": (-1001.3, -1193.8),
+                         "halfcheetah-volume": (1755.6, 1424.9), "halfcheetah-direction": (2806.3,)},
+    ("sac", "rmf"): {"cartpole": (198.4, 197.2), "pendulum": (-769.3, -1058.5), "halfcheetah-volume": (4419.1, 2142.2)},
+    ("sac", "vi-hn"): {"cartpole": (199.2, 196.2), "pendulum": (-657.4, -1098.6), "halfcheetah-volume": (4365.4, 2744.3)},
+    ("sac", "rnn-hn"): {"cartpole": (196.3, 194.7), "pendulum": (-738.4, -991.3), "halfcheetah-volume": (2837.7, 2539.3)},
+    ("sac", "emerald"): {"cartpole": (194.6, 196.2), "pendulum": (-198.3, -749.4), "halfcheetah-volume": (5101.1, 3271.8),
+                         "halfcheetah-direction": (3343.2,)},
+}
+ORDER = ["none", "stacked", "ep", "cadm", "pearl", "varibad", "rmf", "vi-hn", "rnn-hn", "emerald"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("paths", nargs="+")
+    parser.add_argument("--families", default="pendulum,cartpole")
+    parser.add_argument("--regimes", default="moderate,extreme")
+    args = parser.parse_args()
+    regimes = args.regimes.split(",")
+    entries = {(e.family, e.regime, e.agent, e.method): e for e in collect(load_runs(args.paths))}
+    for family in args.families.split(","):
+        print(f"\n### {family}\n")
+        print("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in regimes) + " | seeds | paper "
+              + " / ".join(regimes) + " |")
+        print("|---" * (len(regimes) + 3) + "|")
+        for agent in ("ppo", "sac"):
+            for method in ORDER:
+                cells = [entries.get((family, r, agent, method)) for r in regimes]
+                paper = PAPER.get((agent, method), {}).get(family)
+                if all(c is None for c in cells):
+                    continue
+                name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"
+                shown = [f"{c.mean:.1f} ± {c.std:.1f}" if c else "" for c in cells]
+                seeds = max(c.n for c in cells if c)
+                ref = " / ".join(f"{v:.1f}" for v in paper) if paper else "—"
+                print(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")
+
+
+if __name__ == "__main__":
+    main()
