@@ -12,11 +12,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from metazoo.history import HistoryBuffer
-from metazoo.interfaces import ActionKind, EnvSpec, Task, TaskDistribution, TaskEnv, TaskSampler
+from metazoo.interfaces import ARM, ActionKind, EnvSpec, Task, TaskDistribution, TaskEnv, TaskSampler
 
 
 class MultiTaskEnv(gym.Wrapper):
@@ -183,3 +184,22 @@ class HistoryVecEnv(VecEnvWrapper):
             self.history.reset(forget)
         self._last_obs = np.asarray(obs)
         return self.observe(self._last_obs), rewards, dones, infos
+
+
+class ARMObservation(HistoryVecEnv):
+    """Replaces each observation s_t by ``arm.represent(s_t, h_t)``, h_t the env's own past window.
+
+    The pipeline of every method whose policy sees a frozen ARM's output (EMERALD's x_t, CaDM's
+    [s_t, c_t]); all envs are encoded in one batched call per step.
+    """
+
+    def __init__(self, venv: VecEnv, arm: ARM, spec: EnvSpec, *, length: int, reset_on: str = "trial") -> None:
+        space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
+        super().__init__(venv, spec, length=length, reset_on=reset_on, observation_space=space)
+        self.arm = arm
+
+    @torch.no_grad()
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        window, mask = self.history.tensors()
+        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
+        return self.arm.represent(s, window, mask).numpy()

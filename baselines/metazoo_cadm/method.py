@@ -6,33 +6,17 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.datasets import TransitionDataset, collect_random
-from metazoo.envs import HistoryVecEnv
+from metazoo.envs import ARMObservation
 from metazoo.errors import TrainingDivergedError
 from metazoo.history import encode_actions, gather_windows
 from metazoo.interfaces import EnvSpec, Method, PretrainContext
 from metazoo_cadm.config import CadmConfig
 from metazoo_cadm.networks import CadmARM
-
-
-class CadmObservation(HistoryVecEnv):
-    """Observations become ``[s_t, c_t]``, c_t the context of the env's last K transitions of this episode."""
-
-    def __init__(self, venv: VecEnv, arm: CadmARM, spec: EnvSpec, length: int) -> None:
-        space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
-        super().__init__(venv, spec, length=length, reset_on="episode", observation_space=space)
-        self.arm = arm
-
-    @torch.no_grad()
-    def observe(self, obs: np.ndarray) -> np.ndarray:
-        window, mask = self.history.tensors()
-        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        return self.arm.represent(s, window, mask).numpy()
 
 
 class ModelData:
@@ -133,7 +117,7 @@ class Cadm(Method):
             p.requires_grad_(False)
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        return CadmObservation(venv, self.arm, self.spec, self.config.history_length)
+        return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="episode")
 
     def state_dict(self) -> dict[str, Any]:
         return {"arm": self.arm.state_dict(), "optimizer": self.optimizer.state_dict(), "pretrained": self.pretrained}

@@ -29,7 +29,26 @@ def _test_env(**values: tuple[float, ...]) -> tuple[str, dict[str, tuple[float, 
     return _env_name(**values), values
 
 
-class CartPoleSampler(TaskSampler):
+class PairedSetsSampler(TaskSampler):
+    """A family whose train set is a parameter grid and whose test regimes are CaDM's paired environments."""
+
+    TRAIN: dict[str, tuple[float, ...]]
+    MODERATE: list[tuple[str, dict[str, tuple[float, ...]]]]
+    EXTREME: list[tuple[str, dict[str, tuple[float, ...]]]]
+
+    @property
+    def horizon(self) -> int:
+        return 200
+
+    def task_sets(self) -> TaskSets:
+        return {
+            "train": (TaskDistribution.product("train", self.name, **self.TRAIN),),
+            "moderate": _paired(self.name, self.MODERATE),
+            "extreme": _paired(self.name, self.EXTREME),
+        }
+
+
+class CartPoleSampler(PairedSetsSampler):
     """CartPole, push force f and pole half-length l varied; 200 steps; discrete or continuous force."""
 
     name = "cartpole"
@@ -42,22 +61,11 @@ class CartPoleSampler(TaskSampler):
     EXTREME = [_test_env(force=(2.0, 2.5), length=(0.15, 0.20)),
                _test_env(force=(17.5, 18.0), length=(0.80, 0.85))]
 
-    @property
-    def horizon(self) -> int:
-        return 200
-
-    def task_sets(self) -> TaskSets:
-        return {
-            "train": (TaskDistribution.product("train", self.name, **self.TRAIN),),
-            "moderate": _paired(self.name, self.MODERATE),
-            "extreme": _paired(self.name, self.EXTREME),
-        }
-
     def make_env(self, action_kind: ActionKind) -> TaskEnv:
         return VariedCartPole(action_kind, failure_reward=self.config.failure_reward)
 
 
-class PendulumSampler(TaskSampler):
+class PendulumSampler(PairedSetsSampler):
     """Pendulum, mass m and length l varied; 200 steps; continuous torque."""
 
     name = "pendulum"
@@ -69,17 +77,6 @@ class PendulumSampler(TaskSampler):
                 _test_env(mass=(1.3, 1.5), length=(0.5, 0.7))]
     EXTREME = [_test_env(mass=(0.2, 0.4), length=(1.6, 1.8)),
                _test_env(mass=(1.6, 1.8), length=(0.2, 0.4))]
-
-    @property
-    def horizon(self) -> int:
-        return 200
-
-    def task_sets(self) -> TaskSets:
-        return {
-            "train": (TaskDistribution.product("train", self.name, **self.TRAIN),),
-            "moderate": _paired(self.name, self.MODERATE),
-            "extreme": _paired(self.name, self.EXTREME),
-        }
 
     def make_env(self, action_kind: ActionKind) -> TaskEnv:
         return VariedPendulum(start=self.config.start)

@@ -6,32 +6,16 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.datasets import TransitionDataset, collect_random
-from metazoo.envs import HistoryVecEnv
+from metazoo.envs import ARMObservation
 from metazoo.errors import TrainingDivergedError
 from metazoo.interfaces import EnvSpec, Method, PretrainContext
 from metazoo_emerald.config import EmeraldConfig
 from metazoo_emerald.networks import EmeraldARM
-
-
-class EmeraldObservation(HistoryVecEnv):
-    """Replaces each observation s_t by x_t = psi(s_t, phi(h_t)), h_t the env's own past window."""
-
-    def __init__(self, venv: VecEnv, arm: EmeraldARM, spec: EnvSpec, length: int) -> None:
-        space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
-        super().__init__(venv, spec, length=length, reset_on="trial", observation_space=space)
-        self.arm = arm
-
-    @torch.no_grad()
-    def observe(self, obs: np.ndarray) -> np.ndarray:
-        window, mask = self.history.tensors()
-        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        return self.arm.represent(s, window, mask).numpy()
 
 
 class Emerald(Method):
@@ -106,7 +90,7 @@ class Emerald(Method):
         return history
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        return EmeraldObservation(venv, self.arm, self.spec, self.config.history_length)
+        return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="trial")
 
     def state_dict(self) -> dict[str, Any]:
         return {"arm": self.arm.state_dict(), "optimizer": self.optimizer.state_dict(),
