@@ -156,7 +156,6 @@ def test_killed_worker_then_rerun_completes_the_grid_without_running_a_cell_twic
     assert "| PPO |" in text and "| emerald (PPO) |" in text
 
 
-@pytest.mark.slow
 def test_ray_executor_runs_the_tiny_grid(tmp_path):
     ray = pytest.importorskip("ray")
     from metazoo.report import write_report
