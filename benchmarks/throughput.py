@@ -67,7 +67,7 @@ def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
         trainer.pretrain()
         return {"offline": trainer.offline_steps, "pretrain_s": time.perf_counter() - started}
     pool = [t for d in trainer.sets["train"] for t in d.tasks]
-    tasks = pool[: int(getattr(method.config, "offline_tasks", len(pool)))]
+    tasks = pool[: int(getattr(method.config, "offline_tasks", 0)) or len(pool)]  # 0 means every task
     data = collect_random(trainer.sampler, tasks, offline_steps, trainer.spec, seed=seed)
     collected = time.perf_counter()
     history = fit(data)
