@@ -24,7 +24,7 @@ from metazoo.train import Trainer
 
 def diagnose(path: str, tasks: int, steps: int, min_history: int, seed: int) -> dict[str, object]:
     trainer = Trainer.resume(path, Progress(enabled=False))
-    if not trainer._restore():
+    if not trainer.load_latest():
         raise SystemExit(f"{path} has no checkpoint")
     arm = trainer.method.arm
     pool = [t for d in trainer.sets["train"] for t in d.tasks]

@@ -394,7 +394,7 @@ def latent_pca(run_path: Path, path: Path, *, steps: int = 50, train_tasks: int 
     from metazoo.train import Trainer
 
     trainer = Trainer.resume(run_path, Progress(enabled=False))
-    if not isinstance(getattr(trainer.method, "arm", None), ARM) or not trainer._restore():
+    if not isinstance(getattr(trainer.method, "arm", None), ARM) or not trainer.load_latest():
         return None
     sets = trainer.sets
     pool = [t for d in sets[TRAIN] for t in d.tasks]

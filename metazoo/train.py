@@ -162,12 +162,11 @@ class Trainer:
             algo_kwargs=extra.get("algo_kwargs"), logdir=str(self.run_dir.tensorboard),
         )
 
-    def _restore(self) -> bool:
-        """Load the latest checkpoint, if any. Returns whether one was loaded."""
+    def load_latest(self) -> tuple[Path, dict[str, Any]] | None:
+        """Load the latest checkpoint, if any, without touching the run's files; its folder and state."""
         latest = self.run_dir.latest_checkpoint()
         if latest is None:
-            self.run_dir.truncate_metrics(0)  # lines of a pretraining that was killed
-            return False
+            return None
         path, state = latest
         try:
             method_state = torch.load(path / METHOD_STATE, map_location="cpu", weights_only=False)
@@ -178,11 +177,19 @@ class Trainer:
         self.agent = self._build_agent()
         if state.get("agent_saved"):
             self.agent.load(str(path))
+        self.checkpointed_steps = int(state["policy_steps"])
+        return latest
+
+    def _restore(self) -> bool:
+        """Continue from the latest checkpoint: load it and cut the run's files back to it."""
+        latest = self.load_latest()
+        if latest is None:
+            self.run_dir.truncate_metrics(0)  # lines of a pretraining that was killed
+            return False
+        path, state = latest
         self.run_dir.truncate_metrics(int(state["metrics_lines"]))
         self.run_dir.remove_stale_checkpoints()  # folders of writes a kill interrupted
-        self.checkpointed_steps = int(state["policy_steps"])
-        self.run_dir.log({"phase": "resume", "policy_steps": self.checkpointed_steps,
-                          "checkpoint": path.name})
+        self.run_dir.log({"phase": "resume", "policy_steps": self.checkpointed_steps, "checkpoint": path.name})
         return True
 
     # --- phases -------------------------------------------------------------------------------
@@ -349,12 +356,10 @@ def _all_finite(state: Any) -> bool:
 def reevaluate(path: str | Path, episodes: int | None = None, progress: Progress | None = None) -> dict[str, Any]:
     """Evaluate the latest checkpoint of a saved run again; written to ``evaluation.json``."""
     trainer = Trainer.resume(path, progress)
-    if not trainer._restore():
+    if not trainer.load_latest():
         raise RunDirError(f"{path} has no checkpoint to evaluate; train it first")
     started = time.monotonic()
     results = trainer.results(trainer.evaluate(episodes), time.monotonic() - started)
-    from metazoo.rundir import write_json
-
     write_json(trainer.run_dir.path / "evaluation.json", results)
     return results
 

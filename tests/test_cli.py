@@ -63,8 +63,10 @@ def test_train_writes_a_complete_run_dir_and_evaluate_reads_it(cli, tmp_path):
     assert prov["components"]["method"]["plugin"] == "emerald" and "torch" in prov["versions"]
     assert set(prov["task_sets"]) == {"train", "moderate", "extreme"}
     assert (run / "config.yaml").is_file() and (run / "checkpoints" / "LATEST").is_file()
+    metrics = (run / "metrics.jsonl").read_text()
     again = cli("evaluate", str(run), "--episodes", "1", "--quiet")
     assert again.returncode == 0 and "moderate" in again.stdout
+    assert (run / "metrics.jsonl").read_text() == metrics  # evaluating a run leaves its record alone
     assert json.loads((run / "evaluation.json").read_text())["regimes"]["extreme"]["envs"]
 
 
