@@ -27,3 +27,24 @@ TINY = ("--set", "experiment.total_steps=600", "--set", "experiment.eval_every=1
 @pytest.fixture()
 def cli():
     return run_cli
+
+
+def smoke_train(run_dir: Path, method: str, agent: str, family: str, *sets: str, total_steps: int = 400,
+                learning_starts: int = 100) -> dict:
+    """A tiny ``metazoo train`` through the CLI's entry point; the run's results, checked to be finite."""
+    import json
+
+    import numpy as np
+
+    from metazoo.cli import main
+
+    agent_sets = ([f"agent.learning_starts={learning_starts}", "agent.batch_size=32"] if agent == "sac"
+                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
+    every = [f"experiment.total_steps={total_steps}", "experiment.eval_every=10000", "experiment.eval_episodes=1",
+             "experiment.checkpoint_every=100000", "agent.net_arch=[16]", *agent_sets, *sets]
+    args = ["train", "--method", method, "--agent", agent, "--family", family, "--run-dir", str(run_dir), "--quiet"]
+    assert main([*args, *[x for s in every for x in ("--set", s)]]) == 0
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["method"] == method
+    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
+    return results

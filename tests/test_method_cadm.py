@@ -3,16 +3,14 @@ samples pair K past pairs with the M next transitions of the same episode; it ru
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_cadm.config import CadmConfig
 from metazoo_cadm.method import Cadm, ModelData
 
 from metazoo import plugins
-from metazoo.cli import main
 from metazoo.datasets import TransitionDataset
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.interfaces import EnvSpec
@@ -114,14 +112,6 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
-    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=600", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "method.offline_steps=200", "method.epochs=1",
-            "method.ensemble_size=2", "method.dynamics_hidden=[32,32]", "agent.net_arch=[16]", *agent_sets]
-    args = ["train", "--method", "cadm", "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
-            "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    results = smoke_train(tmp_path / "r", "cadm", agent, family, "method.offline_steps=200", "method.epochs=1",
+                          "method.ensemble_size=2", "method.dynamics_hidden=[32,32]", total_steps=600)
     assert results["env_steps"]["offline"] == 200 and results["env_steps"]["total"] >= 600
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())

@@ -3,16 +3,14 @@ episode; the probing reward is the prediction gain; probing steps count against 
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_ep.config import EpConfig
 from metazoo_ep.method import Ep
 
 from metazoo import plugins
-from metazoo.cli import main
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.testing import check_method
 
@@ -107,15 +105,9 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke_and_probing_steps_count_against_the_budget(tmp_path, agent, family):
-    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=800", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "method.offline_steps=100", "method.probe_iterations=3",
-            "method.probe_batch=2", "method.model_hidden=[16]", "agent.net_arch=[16]", *agent_sets]
     run = tmp_path / "r"
-    args = ["train", "--method", "ep", "--agent", agent, "--family", family, "--run-dir", str(run), "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((run / "results.json").read_text())
+    results = smoke_train(run, "ep", agent, family, "method.offline_steps=100", "method.probe_iterations=3",
+                          "method.probe_batch=2", "method.model_hidden=[16]", total_steps=800)
     steps = results["env_steps"]
     assert steps["offline"] == 100 + 3 * 2 * 10 or family == "cartpole"  # cartpole probes may end early
     latest = sorted((run / "checkpoints").glob("step-*"))[-1]
@@ -124,4 +116,4 @@ def test_cli_smoke_and_probing_steps_count_against_the_budget(tmp_path, agent, f
     # agent steps + probing steps stay within the policy budget, overshooting by at most one vector step
     n_envs = 2 if agent == "ppo" else 1
     assert 800 - steps["offline"] <= steps["policy"] + probe_steps < 800 - steps["offline"] + n_envs * 11
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
+    assert steps["method"] == probe_steps

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_agents.agent import PPOAgent, SACAgent
 from metazoo_pearl.config import PearlConfig
 from metazoo_pearl.method import Pearl
 from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior
 
-from metazoo.cli import main
 from metazoo.interfaces import AgentInfo
 from metazoo.sequences import WindowLayout
 from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
@@ -127,14 +125,6 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
-    agent_sets = (["agent.learning_starts=200", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "method.context_size=4", "method.encoder_hidden=[16]",
-            "agent.net_arch=[16]", *agent_sets]
-    args = ["train", "--method", "pearl", "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
-            "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
-    assert results["method"] == "pearl" and results["env_steps"]["policy"] >= 400
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
+    results = smoke_train(tmp_path / "r", "pearl", agent, family, "method.context_size=4", "method.encoder_hidden=[16]",
+                          learning_starts=200)
+    assert results["env_steps"]["policy"] >= 400

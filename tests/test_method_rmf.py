@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_agents.agent import PPOAgent, SACAgent
 from metazoo_rmf.config import RMFConfig
 from metazoo_rmf.method import RMF
 
-from metazoo.cli import main
 from metazoo.interfaces import AgentInfo
 from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 
@@ -109,14 +107,6 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
-    agent_sets = (["agent.learning_starts=200", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "method.window_length=4", "method.hidden_size=8",
-            "method.episodes_per_trial=1", "agent.net_arch=[16]", *agent_sets]
-    args = ["train", "--method", "rmf", "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
-            "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
-    assert results["method"] == "rmf" and results["env_steps"]["policy"] >= 400
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
+    results = smoke_train(tmp_path / "r", "rmf", agent, family, "method.window_length=4", "method.hidden_size=8",
+                          "method.episodes_per_trial=1", learning_starts=200)
+    assert results["env_steps"]["policy"] >= 400

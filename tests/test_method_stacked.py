@@ -3,17 +3,15 @@ policy input is [state | flattened window | mask]; it runs through the CLI with 
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_stacked.config import StackedConfig
 from metazoo_stacked.method import Stacked
 from metazoo_stacked.networks import StackedExtractor
 
 from metazoo import plugins
-from metazoo.cli import main
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.history import transition_rows
 from metazoo.interfaces import AgentInfo
@@ -74,13 +72,5 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
-    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "method.history_length=5", "agent.net_arch=[16]", *agent_sets]
-    args = ["train", "--method", "stacked", "--agent", agent, "--family", family, "--run-dir",
-            str(tmp_path / "r"), "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
-    assert results["method"] == "stacked" and results["env_steps"]["policy"] >= 400
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
+    results = smoke_train(tmp_path / "r", "stacked", agent, family, "method.history_length=5")
+    assert results["env_steps"]["policy"] >= 400

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_train
 from metazoo_varibad.config import VariBADConfig
 from metazoo_varibad.method import BeliefObservation, BeliefReplayBuffer, TrialStore, VariBAD
 from metazoo_varibad.networks import BeliefEncoder, VariBADVAE, gaussian_kl, kl_to_previous
 from torch.distributions import Normal, kl_divergence
 
 from metazoo import plugins
-from metazoo.cli import main
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.interfaces import AgentInfo
 from metazoo.testing import check_method
@@ -162,13 +160,5 @@ def test_cli_smoke(tmp_path, agent, family):
 
 def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> None:
     """A tiny ``metazoo train`` run of ``method``; shared by the VI-HN and RNN-HN tests."""
-    agent_sets = (["agent.learning_starts=100", "agent.batch_size=32"] if agent == "sac"
-                  else ["agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32", "agent.n_epochs=2"])
-    sets = ["experiment.total_steps=400", "experiment.eval_every=10000", "experiment.eval_episodes=1",
-            "experiment.checkpoint_every=100000", "agent.net_arch=[16]", *agent_sets, *extra]
-    args = ["train", "--method", method, "--agent", agent, "--family", family, "--run-dir", str(tmp_path / "r"),
-            "--quiet"]
-    assert main([*args, *[x for s in sets for x in ("--set", s)]]) == 0
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    results = smoke_train(tmp_path / "r", method, agent, family, *extra)
     assert results["env_steps"]["total"] >= 400
-    assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
