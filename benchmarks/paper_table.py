@@ -3,8 +3,8 @@
 
     python benchmarks/paper_table.py benchmarks/runs --families pendulum,cartpole
 
-Cells are mean ± std over seeds of each run's regime mean (moderate / extreme), with the number of
-seeds; the paper's numbers (8 seeds, paper budget) stand in the last columns.
+Cells are mean ± std over seeds of each run's regime mean, with the number of seeds; the paper's
+numbers (8 seeds, paper budget: Table 1's moderate / extreme, Table 2's single test number) stand last.
 """
 
 from __future__ import annotations
@@ -50,9 +50,10 @@ def main() -> None:
     regimes = args.regimes.split(",")
     entries = {(e.family, e.regime, e.agent, e.method): e for e in collect(load_runs(args.paths))}
     for family in args.families.split(","):
+        if not any(key[0] == family and key[1] in regimes for key in entries):
+            continue
         print(f"\n### {family}\n")
-        print("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in regimes) + " | seeds | paper "
-              + " / ".join(regimes) + " |")
+        print("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in regimes) + " | seeds | paper |")
         print("|---" * (len(regimes) + 3) + "|")
         for agent in ("ppo", "sac"):
             for method in ORDER:

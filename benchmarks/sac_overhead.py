@@ -3,7 +3,8 @@
 Both learn on Pendulum with the same SAC settings and the same [64, 64] networks for the same number
 of steps; metazoo's side goes through its whole pipeline (multi-task env, per-env history, batched
 LSTM task encoder and psi at every step, Monitor). The runs alternate, ``--repeats`` times, and the
-median ratio is reported, so that load from other processes hits both sides alike.
+median ratio is reported, so that load from other processes hits both sides alike. Learning starts
+after 100 steps on both sides, so the rate is that of SAC training, not of random-action collection.
 
     python benchmarks/sac_overhead.py --steps 3000 --repeats 3
 """
@@ -21,7 +22,7 @@ from stable_baselines3 import SAC
 from metazoo.experiment import resolve
 from metazoo.train import Trainer
 
-SAC_SETTINGS = {"learning_rate": 3e-4, "buffer_size": 50_000, "batch_size": 256, "learning_starts": 1000,
+SAC_SETTINGS = {"learning_rate": 3e-4, "buffer_size": 50_000, "batch_size": 256, "learning_starts": 100,
                 "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
 
 

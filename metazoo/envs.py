@@ -77,8 +77,8 @@ class MultiTaskEnv(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.success = self.success or bool(info.get("success", 0.0))
-        info.update(self._task_info())
-        if terminated or truncated:
+        if terminated or truncated:  # only here: SB3 deep-copies every step's infos
+            info.update(self._task_info())
             info["trial_done"] = self.episode_in_trial + 1 >= self.episodes_per_trial
             info["episode_success"] = float(self.success)
         return obs, reward, terminated, truncated, info

@@ -47,8 +47,10 @@ class LSTMEncoder(Encoder):
     def forward(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         # Windows are right-padded, so the output at the last valid row is exactly the state after the
         # valid prefix; an empty history reads as a single zero row, so z is defined from the first step on.
-        last = (mask.sum(dim=1).long() - 1).clamp(min=0)
-        out, _ = self.lstm(window)
+        lengths = mask.sum(dim=1).long()
+        last = (lengths - 1).clamp(min=0)
+        # Rows after the longest valid prefix are padding for every env: no need to run the LSTM over them.
+        out, _ = self.lstm(window[:, : max(int(lengths.max()), 1)])
         return self.head(out[torch.arange(len(out)), last])
 
 
