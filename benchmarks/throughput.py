@@ -15,6 +15,7 @@ script goes on with the next one.
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import platform
 import sys
@@ -63,7 +64,7 @@ def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
     seed = trainer.exp.settings.seed
     fit = getattr(method, "fit", None)
     started = time.perf_counter()
-    if not callable(fit):
+    if not callable(fit) or len(inspect.signature(fit).parameters) != 1:  # no fit(data): the whole pretraining
         trainer.pretrain()
         return {"offline": trainer.offline_steps, "pretrain_s": time.perf_counter() - started}
     pool = [t for d in trainer.sets["train"] for t in d.tasks]
