@@ -227,6 +227,7 @@ def test_killed_worker_loses_no_completed_trial_and_the_study_finishes(tmp_path)
     killed, done_before = _kill_mid_trial(worker, spec, min_done=2)
     study = load(spec)
     assert study.trials[killed].state.name == "RUNNING"  # what a killed worker leaves behind
+    time.sleep(3)  # a restart comes after the dead worker's heartbeat (1 s, grace 2 s) went stale
     tune(spec)
     trials = study.get_trials()
     assert trials[killed].state.name == "FAIL"
