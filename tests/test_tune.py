@@ -66,11 +66,15 @@ def trained_cells(out: Path) -> Counter:
     return found
 
 
-def assert_each_cell_once(study: optuna.Study, out: Path) -> None:
+def assert_each_cell_once(study: optuna.Study, out: Path, killed: dict | None = None) -> None:
+    """Each cell evaluated once; trained to the end once, but for a killed trial's cell, whose run may have
+    finished just before the kill and is then trained again by its retry."""
     every = {cell_key(c) for c in cells(SHARED_SPACE)}
     done = evaluated_cells(study)
     assert set(done) == every and set(done.values()) == {1}
     trained = trained_cells(out)
+    if killed is not None:
+        trained[cell_key(killed)] = min(trained[cell_key(killed)], 1)
     assert set(trained) <= every and max(trained.values()) == 1  # pruned runs stop before results.json
     assert len(trained) >= sum(t.state.name == "COMPLETE" for t in study.get_trials())
 
@@ -236,7 +240,7 @@ def test_killed_worker_loses_no_completed_trial_and_the_study_finishes(tmp_path)
     retry = [t for t in trials if t.system_attrs.get("failed_trial") == killed]
     assert len(retry) == 1 and retry[0].params == trials[killed].params
     assert retry[0].state.name in ("COMPLETE", "PRUNED")
-    assert_each_cell_once(study, tmp_path)
+    assert_each_cell_once(study, tmp_path, killed=trials[killed].params)
 
 
 def _kill_mid_trial(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> tuple[int, dict]:
