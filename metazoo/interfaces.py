@@ -316,6 +316,13 @@ class PretrainContext:
     log: Any = None  # callable(metrics: dict) or None
     extras: dict[str, Any] = field(default_factory=dict)
 
+    def draw_tasks(self, count: int) -> list[Task]:
+        """``count`` distinct training tasks for offline data, drawn with the run's seed (0: all of them)."""
+        pool = [t for d in self.train_tasks for t in d.tasks]
+        size = len(pool) if count == 0 else min(count, len(pool))
+        chosen = np.random.default_rng(self.seed).choice(len(pool), size=size, replace=False)
+        return [pool[i] for i in chosen]
+
 
 class Method(Component):
     """The recipe that ties encoders, ARMs and an agent together.

@@ -61,12 +61,8 @@ class Cadm(Method):
         if self.pretrained:
             return 0
         c = self.config
-        rng = np.random.default_rng(ctx.seed)
-        pool = [t for d in ctx.train_tasks for t in d.tasks]
-        count = len(pool) if c.offline_tasks == 0 else min(c.offline_tasks, len(pool))
-        chosen = rng.choice(len(pool), size=count, replace=False)
-        data = collect_random(ctx.sampler, [pool[i] for i in chosen], min(c.offline_steps, ctx.budget), self.spec,
-                              seed=ctx.seed, progress=ctx.progress)
+        data = collect_random(ctx.sampler, ctx.draw_tasks(c.offline_tasks), min(c.offline_steps, ctx.budget),
+                              self.spec, seed=ctx.seed, progress=ctx.progress)
         self.fit(data, ctx)
         return data.size
 

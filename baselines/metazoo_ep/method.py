@@ -145,10 +145,7 @@ class Ep(Method):
         if self.pretrained:
             return 0
         c = self.config
-        rng = np.random.default_rng(ctx.seed)
-        pool = [t for d in ctx.train_tasks for t in d.tasks]
-        count = len(pool) if c.offline_tasks == 0 else min(c.offline_tasks, len(pool))
-        tasks = [pool[i] for i in rng.choice(len(pool), size=count, replace=False)]
+        tasks = ctx.draw_tasks(c.offline_tasks)
         data = collect_random(ctx.sampler, tasks, min(c.offline_steps, ctx.budget // 2), self.spec, seed=ctx.seed,
                               progress=ctx.progress)
         per_iteration = c.probe_batch * c.probe_steps

@@ -36,12 +36,8 @@ class Emerald(Method):
         if self.pretrained:
             return 0
         c = self.config
-        rng = np.random.default_rng(ctx.seed)
-        pool = [t for d in ctx.train_tasks for t in d.tasks]
-        chosen = rng.choice(len(pool), size=min(c.offline_tasks, len(pool)), replace=False)
-        steps = min(c.offline_steps, ctx.budget)
-        data = collect_random(ctx.sampler, [pool[i] for i in chosen], steps, self.spec, seed=ctx.seed,
-                              progress=ctx.progress)
+        data = collect_random(ctx.sampler, ctx.draw_tasks(c.offline_tasks), min(c.offline_steps, ctx.budget),
+                              self.spec, seed=ctx.seed, progress=ctx.progress)
         self.fit(data, ctx)
         self.pretrained = True
         return data.size
