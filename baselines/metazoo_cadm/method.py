@@ -108,9 +108,7 @@ class Cadm(Method):
 
     def _freeze(self) -> None:
         self.pretrained = True
-        self.arm.eval()
-        for p in self.arm.parameters():
-            p.requires_grad_(False)
+        self.arm.eval().requires_grad_(False)  # frozen for policy learning
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="episode")

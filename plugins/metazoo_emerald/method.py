@@ -80,9 +80,7 @@ class Emerald(Method):
                 break
         if progress is not None:
             progress.finish(task_label)
-        self.arm.eval()
-        for p in self.arm.parameters():
-            p.requires_grad_(False)
+        self.arm.eval().requires_grad_(False)  # frozen for policy learning
         return history
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
@@ -97,6 +95,4 @@ class Emerald(Method):
         self.optimizer.load_state_dict(state["optimizer"])
         self.pretrained = bool(state["pretrained"])
         if self.pretrained:
-            self.arm.eval()
-            for p in self.arm.parameters():
-                p.requires_grad_(False)
+            self.arm.eval().requires_grad_(False)
