@@ -72,13 +72,22 @@ def choose_action_kind(family_cls: type[TaskSampler], agent_cls: type[Agent]) ->
     )
 
 
+#: A method's defaults for every family, read between the family's file and the method's file for it.
+METHOD_DEFAULTS = "defaults.yaml"
+
+
 def defaults_layers(method: str, agent: str, family: str, preset: str) -> tuple[dict[str, Any], list[str]]:
-    """The merged YAML defaults for (method, agent, family, preset) and the files they came from."""
+    """The merged YAML defaults for (method, agent, family, preset) and the files they came from.
+
+    Lowest first: ``families/<family>.yaml``, ``<method>/defaults.yaml`` (the method on any family, e.g. its
+    ``cpu`` preset's smaller networks), ``<method>/<family>.yaml``; per config root, in registration order.
+    """
     merged: dict[str, Any] = {}
     sources: list[str] = []
     presets_seen: set[str] = set()
     for root in config_roots():
-        for path in (root / "families" / f"{family}.yaml", root / method / f"{family}.yaml"):
+        for path in (root / "families" / f"{family}.yaml", root / method / METHOD_DEFAULTS,
+                     root / method / f"{family}.yaml"):
             if path.is_file():
                 data = read_yaml(path)
                 presets_seen |= set(data.get("presets") or {})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -104,3 +105,19 @@ def test_layers_apply_in_order():
                   overrides=["method.epochs=7"])
     assert cpu.method.epochs == 7 and cpu.method.latent_dim == 8 and cpu.method.learning_rate == 1e-3
     assert cpu.agent.buffer_size == 50_000
+
+
+def test_a_methods_defaults_file_applies_to_every_family_below_its_family_file(monkeypatch, tmp_path):
+    from metazoo import experiment
+
+    (tmp_path / "stacked").mkdir()
+    (tmp_path / "stacked" / "defaults.yaml").write_text(
+        "method: {history_length: 6}\npresets:\n  cpu:\n    method: {reset_on: trial}\n")
+    (tmp_path / "stacked" / "pendulum.yaml").write_text("method: {history_length: 4}\n")
+    monkeypatch.setattr(experiment, "config_roots", lambda: [tmp_path])
+    on_pendulum = resolve(method="stacked", agent="sac", family="pendulum", preset="cpu")
+    on_cartpole = resolve(method="stacked", agent="ppo", family="cartpole", preset="cpu")
+    assert (on_pendulum.method.history_length, on_pendulum.method.reset_on) == (4, "trial")
+    assert (on_cartpole.method.history_length, on_cartpole.method.reset_on) == (6, "trial")
+    _, sources = experiment.defaults_layers("stacked", "sac", "pendulum", "cpu")
+    assert [Path(s).name for s in sources] == ["defaults.yaml", "pendulum.yaml"]

@@ -1,6 +1,6 @@
-# CaDM (PPO / SAC) on Cartpole: Lee et al. (2020) and their code (run_ppo_cadm.py): K=10 past pairs, M=10
+# CaDM (PPO / SAC) on every family: Lee et al. (2020) and their code (run_ppo_cadm.py): K=10 past pairs, M=10
 # future transitions, context 10, backward coefficient 0.5, a 5-member ensemble of 4x200 swish models.
-# Offline random-policy data is deducted from the budget (configs/families/cartpole.yaml).
+# Offline random-policy data is deducted from the family's budget (configs/families/<family>.yaml).
 method:
   context_dim: 10
   history_length: 10

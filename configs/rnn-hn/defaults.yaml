@@ -1,5 +1,5 @@
-# RNN-HN on Pendulum (Beck et al., 2022; jacooba/hyper). The GRU reads the whole trial of 2 episodes in the
-# paper preset. Budgets: families/pendulum.yaml.
+# RNN-HN on every family (Beck et al., 2022; jacooba/hyper). In the paper preset the GRU reads the last 400
+# transitions of the trial (the whole trial of 2 Pendulum episodes). Budgets: configs/families/<family>.yaml.
 method:
   episodes_per_trial: 2
   task_embed_dim: 25

@@ -1,5 +1,6 @@
-# VariBAD on CartPole (Zintgraf et al., 2020; lmzintgraf/varibad MuJoCo configs). Push force and pole length change
-# the dynamics, so the belief is 10-d and both decoders are used (DESIGN §12). Budgets: families/cartpole.yaml.
+# VariBAD on every family (Zintgraf et al., 2020; lmzintgraf/varibad MuJoCo configs). The families vary the
+# dynamics or the reward, so the belief is 10-d and both decoders are used (DESIGN §12).
+# Budgets: configs/families/<family>.yaml.
 method:
   episodes_per_trial: 2
   latent_dim: 10

@@ -1,4 +1,4 @@
-# RMF-RL on Pendulum: the original defaults (twni2016/pomdp-baselines configs/meta/*/rnn.yml, GRU variant).
+# RMF-RL on every family: the original defaults (twni2016/pomdp-baselines configs/meta/*/rnn.yml, GRU variant).
 method:
   window_length: 64
   hidden_size: 128

@@ -1,5 +1,5 @@
-# VI-HN on Pendulum (Beck et al., 2022; jacooba/hyper): VariBAD's VAE, unchanged, and a hypernetwork.
-# Mass and length change the dynamics: a 10-d belief and both decoders (DESIGN §12). Budgets: families/pendulum.yaml.
+# VI-HN on every family (Beck et al., 2022; jacooba/hyper): VariBAD's VAE, unchanged, and a hypernetwork.
+# A 10-d belief and both decoders, as VariBAD (DESIGN §12). Budgets: configs/families/<family>.yaml.
 method:
   task_embed_dim: 25
   episodes_per_trial: 2

@@ -1,5 +1,5 @@
-# PEARL on CartPole: the original defaults (katerakelly/oyster configs/default.py, launch_experiment.py).
-# Context rows are (s, a, r, s'): the family varies the dynamics (oyster's use_next_obs_in_context).
+# PEARL on every family: the original defaults (katerakelly/oyster configs/default.py, launch_experiment.py).
+# Context rows are (s, a, r, s'): the families vary the dynamics (oyster's use_next_obs_in_context).
 method:
   latent_dim: 5
   encoder_hidden: [200, 200, 200]
