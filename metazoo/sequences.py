@@ -19,8 +19,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.sac.policies import SACPolicy
 
 from metazoo.envs import HistoryVecEnv
 from metazoo.history import transition_rows
@@ -140,3 +143,31 @@ class WindowReplayBuffer(ReplayBuffer):
         data = (obs, self.actions[batch_inds, env_indices], next_obs, dones.reshape(-1, 1),
                 self.rewards[batch_inds, env_indices].reshape(-1, 1))
         return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+
+class WindowCritic(ContinuousCritic):
+    """SAC's critic for features extractors that read windows: the actor loss skips the extractor's backward.
+
+    SAC evaluates its critic three ways per update: the target on s' (no gradient), the critic on (s, a)
+    from the buffer (the critic loss: gradient to every critic weight) and the critic on (s, a~pi(s)) for
+    the actor loss, where only dQ/da is used; SB3 also backpropagates that loss through the critic's own
+    features extractor into gradients that the critic's next ``zero_grad`` discards. With a recurrent
+    extractor that dead backward is a third of an update; this critic computes the features without a
+    graph whenever the actions carry a gradient, so the update is numerically the same and cheaper.
+    A critic that shares its extractor with the actor keeps SB3's behaviour.
+    """
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        train_extractor = not self.share_features_extractor and not actions.requires_grad
+        with torch.set_grad_enabled(train_extractor and torch.is_grad_enabled()):
+            features = self.extract_features(obs, self.features_extractor)
+        qvalue_input = torch.cat([features, actions], dim=1)
+        return tuple(q_net(qvalue_input) for q_net in self.q_networks)
+
+
+class WindowSACPolicy(SACPolicy):
+    """SB3's SAC policy with ``WindowCritic`` as critic and critic target."""
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> WindowCritic:
+        kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return WindowCritic(**kwargs).to(self.device)

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.sac.policies import SACPolicy
 
 from metazoo import plugins
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.history import HistoryBuffer, window_indices
 from metazoo.interfaces import EnvSpec
-from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer
+from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer, WindowSACPolicy
 
 
 def test_history_buffer_keeps_last_h_in_order_and_resets_per_env():
@@ -99,3 +105,42 @@ def test_window_replay_buffer_rebuilds_exactly_what_the_policy_saw(cartpole):
     expected_next = np.stack([seen_next[t][e] for t, e in zip(inds, envs, strict=True)])
     assert np.allclose(samples.observations.numpy(), expected, atol=1e-6)
     assert np.allclose(samples.next_observations.numpy(), expected_next, atol=1e-6)
+
+
+class _LinearExtractor(BaseFeaturesExtractor):
+    """A features extractor with weights, standing in for a recurrent one."""
+
+    def __init__(self, observation_space: gym.spaces.Box) -> None:
+        super().__init__(observation_space, features_dim=4)
+        self.net = torch.nn.Linear(observation_space.shape[0], 4)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(observations))
+
+
+def _sac_after_updates(policy: type, steps: int = 3) -> dict[str, torch.Tensor]:
+    model = SAC(policy, gym.make("Pendulum-v1"), seed=3, batch_size=16, learning_starts=0, device="cpu",
+                policy_kwargs={"net_arch": [8], "features_extractor_class": _LinearExtractor})
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        obs, nxt = rng.normal(size=(1, 3)), rng.normal(size=(1, 3))
+        model.replay_buffer.add(obs, nxt, rng.uniform(-2, 2, size=(1, 1)), rng.normal(size=1), np.zeros(1), [{}])
+    model.set_logger(configure(None, []))
+    np.random.seed(0)
+    model.train(gradient_steps=steps, batch_size=16)
+    return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+
+def test_window_critic_updates_exactly_like_sb3s_critic_and_skips_the_dead_backward():
+    plain, windowed = _sac_after_updates(SACPolicy), _sac_after_updates(WindowSACPolicy)
+    assert plain.keys() == windowed.keys()
+    for key in plain:
+        torch.testing.assert_close(windowed[key], plain[key], rtol=0, atol=1e-6, msg=key)
+    critic = WindowSACPolicy(gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3,
+                             net_arch=[8], features_extractor_class=_LinearExtractor).critic
+    actions = torch.zeros(5, 1, requires_grad=True)
+    q, _ = critic(torch.ones(5, 3), actions)
+    q.sum().backward()
+    assert actions.grad is not None and critic.features_extractor.net.weight.grad is None
+    critic(torch.ones(5, 3), torch.zeros(5, 1))[0].sum().backward()  # the critic loss still trains it
+    assert critic.features_extractor.net.weight.grad.abs().sum() > 0

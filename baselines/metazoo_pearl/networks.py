@@ -16,11 +16,11 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
-from stable_baselines3.sac.policies import Actor, SACPolicy
+from stable_baselines3.sac.policies import Actor
 from torch import nn
 from torch.nn import functional as F
 
-from metazoo.sequences import WindowLayout
+from metazoo.sequences import WindowLayout, WindowSACPolicy
 
 
 class PosteriorEncoder(nn.Module):
@@ -133,7 +133,7 @@ class _SharedEncoderPolicy:
         return data
 
 
-class PearlSACPolicy(_SharedEncoderPolicy, SACPolicy):
+class PearlSACPolicy(_SharedEncoderPolicy, WindowSACPolicy):
     """SAC's policy with PEARL's encoder: trained by the critic's optimiser, detached for the actor."""
 
     def __init__(self, *args: Any, context_encoder_kwargs: dict[str, Any], **kwargs: Any) -> None:

@@ -7,7 +7,7 @@ from typing import Any
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.interfaces import AgentInfo, EnvSpec, Method
-from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer
+from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer, WindowSACPolicy
 from metazoo_rmf.config import RMFConfig
 from metazoo_rmf.networks import RecurrentExtractor
 
@@ -43,5 +43,5 @@ class RMF(Method):
         if agent.on_policy:
             return {"policy_kwargs": policy_kwargs, "algo_kwargs": {}}
         return {"policy_kwargs": policy_kwargs,
-                "algo_kwargs": {"replay_buffer_class": WindowReplayBuffer,
+                "algo_kwargs": {"policy": WindowSACPolicy, "replay_buffer_class": WindowReplayBuffer,
                                 "replay_buffer_kwargs": {"layout": self.layout}}}

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 from metazoo_varibad.networks import TransitionGRU
-from stable_baselines3.common.policies import ActorCriticPolicy, ContinuousCritic
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.sac.policies import Actor, SACPolicy
@@ -33,7 +33,7 @@ from torch import nn
 
 from metazoo.errors import ConfigError
 from metazoo.interfaces import EnvSpec
-from metazoo.sequences import WindowLayout
+from metazoo.sequences import WindowCritic, WindowLayout
 
 LayerInit = Callable[[nn.Linear, bool], None]
 
@@ -197,8 +197,8 @@ class HyperActor(Actor):
         self.mu, self.log_std = _Slice(0, a), _Slice(a, 2 * a)
 
 
-class HyperCritic(ContinuousCritic):
-    """SAC critic: every Q network is generated; its base net sees [s, a]."""
+class HyperCritic(WindowCritic):
+    """SAC critic: every Q network is generated; its base net sees [s, a] (no extractor backward for the actor)."""
 
     def __init__(self, *args: Any, state_dim: int, trunk: Sequence[int] = (), **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
