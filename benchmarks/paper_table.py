@@ -4,7 +4,8 @@
     python benchmarks/paper_table.py benchmarks/runs --families pendulum,cartpole
 
 Cells are mean ± std over seeds of each run's regime mean, with the number of seeds; the paper's
-numbers (8 seeds, paper budget: Table 1's moderate / extreme, Table 2's single test number) stand last.
+numbers (8 seeds, paper budget: Table 1's moderate / extreme, Table 2's single test number; Meta-World:
+success rates in %, Table 4's one number per ML1 task, Table 3's train / test for ML10) stand last.
 """
 
 from __future__ import annotations
@@ -38,6 +39,27 @@ PAPER = {
     ("sac", "emerald"): {"cartpole": (194.6, 196.2), "pendulum": (-198.3, -749.4), "halfcheetah-volume": (5101.1, 3271.8),
                          "halfcheetah-direction": (3343.2,)},
 }
+#: Paper Tables 4 and 8 (ML1, one success rate in % per task) and Tables 3 and 9 (ML10, train / test %).
+ML1_TASKS = ["door-open", "basketball", "window-open", "pick-place", "button-press-topdown"]
+PAPER_ML1 = {
+    ("ppo", "rmf"): (0.0, 0.0, 34.0, 0.0, 0.0), ("ppo", "varibad"): (91.0, 0.0, 100.0, 28.0, 98.0),
+    ("ppo", "vi-hn"): (0.0, 0.0, 100.0, 33.0, 0.0), ("ppo", "rnn-hn"): (0.0, 0.0, 95.0, 0.0, 0.0),
+    ("ppo", "emerald"): (92.0, 4.0, 65.0, 0.0, 99.0),
+    ("sac", "rmf"): (99.0, 40.0, 96.0, 0.0, 98.0), ("sac", "varibad"): (0.0,) * 5, ("sac", "vi-hn"): (0.0,) * 5,
+    ("sac", "rnn-hn"): (0.0,) * 5, ("sac", "emerald"): (100.0, 2.0, 64.0, 0.0, 99.0),
+    ("sac", "pearl"): (0.0, 0.0, 36.0, 0.0, 43.0),
+}
+PAPER_ML10 = {
+    ("ppo", "rmf"): (16.7, 13.8), ("ppo", "varibad"): (52.4, 16.1), ("ppo", "vi-hn"): (44.3, 14.2),
+    ("ppo", "rnn-hn"): (14.7, 12.3), ("ppo", "emerald"): (46.7, 15.3), ("sac", "rmf"): (48.5, 10.7),
+    ("sac", "varibad"): (16.6, 13.1), ("sac", "vi-hn"): (20.8, 14.0), ("sac", "rnn-hn"): (0.0, 0.0),
+    ("sac", "emerald"): (53.9, 17.6), ("sac", "pearl"): (23.1, 13.4),
+}
+for _key, _rates in PAPER_ML1.items():
+    for _task, _rate in zip(ML1_TASKS, _rates, strict=True):
+        PAPER.setdefault(_key, {})[f"metaworld-ml1-{_task}"] = (_rate,)
+for _key, _rates in PAPER_ML10.items():
+    PAPER.setdefault(_key, {})["metaworld-ml10"] = _rates
 ORDER = ["none", "stacked", "ep", "cadm", "pearl", "varibad", "rmf", "vi-hn", "rnn-hn", "emerald"]
 
 
@@ -62,7 +84,8 @@ def main() -> None:
                 if all(c is None for c in cells):
                     continue
                 name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"
-                shown = [f"{c.mean:.1f} ± {c.std:.1f}" if c else "" for c in cells]
+                scale = 100.0 if family.startswith("metaworld") else 1.0  # success rates in %, as the paper
+                shown = [f"{scale * c.mean:.1f} ± {scale * c.std:.1f}" if c else "" for c in cells]
                 seeds = max(c.n for c in cells if c)
                 ref = " / ".join(f"{v:.1f}" for v in paper) if paper else "—"
                 print(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")
