@@ -9,5 +9,5 @@ presets:
     method: {history_length: 400}
   cpu:
     # a GRU over 400 steps per sample (three of them for SAC) is hours on one core: the cpu preset reads the
-    # last 32 transitions of the trial and uses a smaller GRU
-    method: {history_length: 32, hidden_size: 64}
+    # last 16 transitions of the trial and uses a 32-unit GRU
+    method: {history_length: 16, hidden_size: 32}
