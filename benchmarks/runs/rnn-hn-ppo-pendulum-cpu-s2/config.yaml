@@ -11,8 +11,8 @@ experiment:
   torch_threads: 1
 method:
   episodes_per_trial: 2
-  history_length: 32
-  hidden_size: 64
+  history_length: 16
+  hidden_size: 32
   task_embed_dim: 25
   hyper_layers: []
 agent:
