@@ -36,9 +36,10 @@ def test_hypernetwork_gives_the_same_base_network_for_any_embedding_at_init():
     assert not torch.allclose(hn(x, e1), hn(x, e2))
 
 
-def test_batched_generated_layers_equal_a_loop_of_plain_linear_layers():
+@pytest.mark.parametrize("trunk", [(), (7,)])
+def test_batched_generated_layers_equal_a_loop_of_plain_linear_layers(trunk):
     torch.manual_seed(1)
-    hn = HyperNetwork(3, 4, [5], 2, activation=nn.Tanh)
+    hn = HyperNetwork(3, 4, [5], 2, activation=nn.Tanh, trunk=trunk)
     with torch.no_grad():
         for head in hn.heads:
             head.weight.normal_()

@@ -95,11 +95,21 @@ class HyperNetwork(nn.Module):
         return params
 
     def forward(self, x: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
+        """The generated base net on ``x``: the same numbers as applying ``base_parameters``, faster.
+
+        A head is linear in the trunk's output f: W(f)[o, i] = sum_k A[o, i, k] f_k + a[o, i] (and likewise
+        the bias), so W(f) h = A (h outer f) + a h. That is one dense matmul per layer instead of writing
+        out a weight matrix per sample and a batched matrix-vector product (about 2.5x faster, forward and
+        backward, for a 64 x 64 layer and a 25-d embedding on one core).
+        """
+        f = self.trunk(embedding)
         h = x
-        params = self.base_parameters(embedding)
-        for k, (weight, bias) in enumerate(params):
-            h = torch.baddbmm(bias[:, None], h[:, None], weight.transpose(1, 2))[:, 0]
-            if k < len(params) - 1:
+        for k, (head, (o, i)) in enumerate(zip(self.heads, self.shapes, strict=True)):
+            weight, bias = head.weight, head.bias
+            outer = (h[:, :, None] * f[:, None, :]).flatten(1)  # (B, i * width)
+            h = (outer @ weight[: o * i].reshape(o, -1).T + h @ bias[: o * i].reshape(o, i).T
+                 + f @ weight[o * i:].T + bias[o * i:])
+            if k < len(self.shapes) - 1:
                 h = self.activation(h)
         return h
 
