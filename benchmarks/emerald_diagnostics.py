@@ -28,6 +28,7 @@ def diagnose(path: str, tasks: int, steps: int, min_history: int, seed: int) -> 
         raise SystemExit(f"{path} has no checkpoint")
     arm = trainer.method.arm
     pool = [t for d in trainer.sets["train"] for t in d.tasks]
+    tasks = min(tasks, len(pool))
     chosen = [pool[i] for i in np.random.default_rng(seed).choice(len(pool), size=tasks, replace=False)]
     data = collect_random(trainer.sampler, chosen, steps, trainer.spec, seed=seed)
     batch = data.batch(np.arange(data.size), arm.config.history_length)
