@@ -5,7 +5,7 @@
 
 The template, ``benchmarks/ledger.md.in``, is the ledger's prose with directives on lines of their own:
 
-- ``@table ARGS``: the output of ``python benchmarks/paper_table.py ARGS`` (tables from run folders);
+- ``@table ARGS``: what ``python benchmarks/paper_table.py ARGS`` prints (tables from run folders);
 - ``@ablation``: the output of ``python benchmarks/ablation_table.py``;
 - ``@include PATH``: a measurement saved by a benchmark script (``benchmarks/measurements/``).
 
@@ -22,6 +22,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import paper_table  # noqa: E402 - the sibling script, imported once rather than run per table
+
 TEMPLATE = ROOT / "benchmarks" / "ledger.md.in"
 LEDGER = ROOT / "docs" / "results.md"
 
@@ -37,8 +40,9 @@ def script_output(script: str, args: list[str]) -> str:
 def expand(line: str) -> str:
     directive, _, rest = line.partition(" ")
     if directive == "@table":  # globs are expanded here, relative to the repository
-        args = [x for a in shlex.split(rest) for x in (sorted(glob.glob(a, root_dir=ROOT)) if "*" in a else [a])]
-        return script_output("paper_table.py", args)
+        argv = [x for a in shlex.split(rest) for x in (sorted(glob.glob(a, root_dir=ROOT)) if "*" in a else [a])]
+        args = paper_table.parser().parse_args(argv)
+        return paper_table.table([str(ROOT / p) for p in args.paths], args.families, args.regimes).strip()
     if directive == "@ablation":
         return script_output("ablation_table.py", [])
     if directive == "@include":

@@ -63,23 +63,28 @@ for _key, _rates in PAPER_ML10.items():
 ORDER = ["none", "stacked", "ep", "cadm", "pearl", "varibad", "rmf", "vi-hn", "rnn-hn", "emerald"]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("paths", nargs="+")
-    parser.add_argument("--families", default="pendulum,cartpole")
-    parser.add_argument("--regimes", default="moderate,extreme")
-    args = parser.parse_args()
-    regimes = args.regimes.split(",")
-    entries = {(e.family, e.regime, e.agent, e.method): e for e in collect(load_runs(args.paths))}
-    for family in args.families.split(","):
-        if not any(key[0] == family and key[1] in regimes for key in entries):
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("paths", nargs="+")
+    p.add_argument("--families", default="pendulum,cartpole")
+    p.add_argument("--regimes", default="moderate,extreme")
+    return p
+
+
+def table(paths: list[str], families: str, regimes: str) -> str:
+    """The Markdown tables, one per family with runs in ``paths``, beside the paper's numbers."""
+    columns = regimes.split(",")
+    entries = {(e.family, e.regime, e.agent, e.method): e for e in collect(load_runs(paths))}
+    lines: list[str] = []
+    for family in families.split(","):
+        if not any(key[0] == family and key[1] in columns for key in entries):
             continue
-        print(f"\n### {family}\n")
-        print("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in regimes) + " | seeds | paper |")
-        print("|---" * (len(regimes) + 3) + "|")
+        lines += ["", f"### {family}", ""]
+        lines.append("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in columns) + " | seeds | paper |")
+        lines.append("|---" * (len(columns) + 3) + "|")
         for agent in ("ppo", "sac"):
             for method in ORDER:
-                cells = [entries.get((family, r, agent, method)) for r in regimes]
+                cells = [entries.get((family, r, agent, method)) for r in columns]
                 paper = PAPER.get((agent, method), {}).get(family)
                 if all(c is None for c in cells):
                     continue
@@ -88,7 +93,13 @@ def main() -> None:
                 shown = [f"{scale * c.mean:.1f} ± {scale * c.std:.1f}" if c else "" for c in cells]
                 seeds = max(c.n for c in cells if c)
                 ref = " / ".join(f"{v:.1f}" for v in paper) if paper else "—"
-                print(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")
+                lines.append(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    args = parser().parse_args()
+    print(table(args.paths, args.families, args.regimes))
 
 
 if __name__ == "__main__":
