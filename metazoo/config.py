@@ -42,7 +42,10 @@ class ExperimentSettings(ComponentConfig):
     total_steps: int = Field(
         20_000, gt=0, description="Total env transitions, offline pretraining included (paper App. M)."
     )
-    eval_episodes: int = Field(10, gt=0, description="Episodes per test environment at each evaluation.")
+    eval_episodes: int = Field(
+        10, gt=0, description="Episodes per test environment at each evaluation, rounded up so that every task "
+        "of the environment gets the same whole number of trials (metazoo.evaluate)."
+    )
     eval_every: int = Field(5_000, gt=0, description="Policy steps between periodic evaluations.")
     checkpoint_every: int = Field(5_000, gt=0, description="Policy steps between checkpoints.")
     torch_threads: int = Field(1, gt=0, description="torch intra-op threads (1 is fastest for small nets).")

@@ -1,8 +1,11 @@
 """The evaluation protocol (DESIGN §9): per test environment, N deterministic episodes.
 
-Each of N episodes belongs to a trial of ``episodes_per_trial`` episodes on one task; trials run
-side by side in one vector env, their tasks drawn round-robin from the environment's task list
-(shuffled with the evaluation seed). Histories start empty at each trial.
+Episodes come in trials of ``episodes_per_trial`` (k) episodes on one task; trials run side by side in
+one vector env and histories start empty at each trial. Every task of an environment is weighted
+equally: an environment with T tasks gets ``ceil(N / k)`` trials rounded up to a multiple of T, the
+same number of trials on each task, or, when that is fewer than T, as many distinct tasks drawn
+without replacement (shuffled with the evaluation seed). Every episode of every trial is counted;
+``by_episode_in_trial`` separates the first episode of a trial from the later ones.
 """
 
 from __future__ import annotations
@@ -17,16 +20,27 @@ from metazoo.envs import make_vec_env
 from metazoo.interfaces import ActionKind, Agent, Method, TaskDistribution, TaskSampler, TaskSets
 
 
+def trial_schedule(n_tasks: int, episodes: int, episodes_per_trial: int, rng: np.random.Generator) -> list[int]:
+    """Task indices, one per trial: at least ``episodes`` episodes, every task in it equally often."""
+    if n_tasks < 1 or episodes < 1 or episodes_per_trial < 1:
+        raise ValueError("evaluation needs at least one task, one episode and one episode per trial")
+    trials = math.ceil(episodes / episodes_per_trial)
+    order = rng.permutation(n_tasks)
+    if trials < n_tasks:
+        return order[:trials].tolist()
+    per_task = math.ceil(trials / n_tasks)
+    return np.tile(order, per_task).tolist()
+
+
 def evaluate_distribution(
     agent: Agent, method: Method, sampler: TaskSampler, dist: TaskDistribution, *,
     action_kind: ActionKind, episodes: int, seed: int,
 ) -> dict[str, Any]:
-    """Returns (and success rates) of ``episodes`` deterministic episodes on ``dist``."""
+    """Returns (and success rates) of at least ``episodes`` deterministic episodes on ``dist``."""
     k = method.episodes_per_trial
-    n_trials = math.ceil(episodes / k)
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(dist.tasks))
-    schedules = [[dist.tasks[order[i % len(order)]]] for i in range(n_trials)]
+    task_of_trial = trial_schedule(len(dist.tasks), episodes, k, np.random.default_rng(seed))
+    n_trials = len(task_of_trial)
+    schedules = [[dist.tasks[t]] for t in task_of_trial]
     venv = method.wrap_env(
         make_vec_env(sampler, [dist], n_envs=n_trials, action_kind=action_kind, episodes_per_trial=k,
                      schedules=schedules, seed=seed),
@@ -49,17 +63,18 @@ def evaluate_distribution(
                 successes[i, j] = infos[i].get("episode_success", 0.0)
                 done_episodes[i] += 1
     venv.close()
-    flat = returns.reshape(-1)[:episodes]
+    flat = returns.reshape(-1)
     result = {
         "mean": float(flat.mean()),
         "std": float(flat.std()),
         "returns": flat.tolist(),
         "tasks": [schedules[i][0].id for i in range(n_trials)],
+        "trials_per_task": n_trials // len(set(task_of_trial)),
+        "counted": "every episode of every trial",
         "by_episode_in_trial": returns.mean(axis=0).tolist(),
     }
     if sampler.metric == "success":
-        s = successes.reshape(-1)[:episodes]
-        result["success"] = float(s.mean())
+        result["success"] = float(successes.mean())
     return result
 
 
