@@ -1,15 +1,19 @@
-"""Training throughput of every registered method x agent through metazoo, against raw SB3, in one run.
+"""Training throughput of every registered method x agent through metazoo against raw SB3, alternating.
 
-    python benchmarks/throughput.py --family pendulum --steps 4096 --out throughput.md
+    python benchmarks/throughput.py --family pendulum --chunk-steps 1024 --chunks 5 --out throughput.md
 
-For each agent, raw SB3 learns on a plain gymnasium env (``Pendulum-v1``) with the same algorithm,
-settings and network as metazoo's agent. For each method x agent, metazoo's pipeline (the Trainer's
-multi-task env, the method's observation wrapper, its callbacks and the agent's ``learn``) learns for
-the same number of env steps. Both rates include the gradient updates of the learner, so the ratio
-is what the method's pipeline costs on top of SB3. Methods with an offline model (``fit``, as
-EMERALD's ARM) also get their training throughput: transitions x epochs per second of ``fit`` on
-``--offline-steps`` random-policy transitions. A method that fails is a row with the error; the
-script goes on with the next one.
+For each method x agent, one process holds two learners side by side: raw SB3 on a plain gymnasium env
+(``Pendulum-v1``) with the same algorithm, settings and network as metazoo's agent, and metazoo's
+pipeline (the Trainer's multi-task env, the method's observation wrapper, its callbacks and the
+agent's ``learn``). After a warm-up that is not measured (so SAC is past ``learning_starts`` and its
+updates run on both sides), they learn ``--chunk-steps`` env steps in turn, ``--chunks`` times each,
+the side that goes first swapping every round. Each round gives a ratio of steps per CPU-second and of
+steps per wall-second, metazoo over raw; the table reports the medians, so load from other processes
+on a shared machine hits both sides alike. Both rates include the learner's gradient updates and, on
+metazoo's side, the method's own updates (VariBAD's VAE, ...). Methods with an offline model (``fit``,
+as EMERALD's ARM) also get their training throughput: transitions x epochs per second of ``fit`` on
+``--offline-steps`` random-policy transitions. A method that fails is a row with the error; the script
+goes on with the next one.
 """
 
 from __future__ import annotations
@@ -18,10 +22,12 @@ import argparse
 import inspect
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +45,8 @@ from metazoo.train import Trainer
 RAW_ENVS = {"pendulum": "Pendulum-v1", "cartpole": "CartPole-v1"}
 
 
-def raw_sb3_rate(exp: Any, env_id: str, steps: int, seed: int) -> float:
-    """Env steps per second of the SB3 algorithm behind ``exp``'s agent on a plain gymnasium env."""
+def raw_sb3_model(exp: Any, env_id: str, seed: int) -> Any:
+    """The SB3 algorithm behind ``exp``'s agent, with its settings, on a plain gymnasium env."""
     from metazoo_agents.agent import ACTIVATIONS, COMMON_FIELDS, SB3Agent
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -49,13 +55,37 @@ def raw_sb3_rate(exp: Any, env_id: str, steps: int, seed: int) -> float:
     cfg = exp.agent
     venv = make_vec_env(env_id, n_envs=int(cfg.n_envs), seed=seed)
     settings = {k: v for k, v in cfg.model_dump().items() if k not in COMMON_FIELDS}
-    model = exp.agent_cls.algorithm(
+    return exp.agent_cls.algorithm(
         "MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
         policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": ACTIVATIONS[cfg.activation]}, **settings,
     )
-    started = time.perf_counter()
-    model.learn(steps)
-    return model.num_timesteps / (time.perf_counter() - started)
+
+
+def timed_chunk(learn: Callable[[int], None], count: Callable[[], int], steps: int) -> tuple[int, float, float]:
+    """Env steps done by ``learn(steps)``, with the CPU seconds and wall seconds they took."""
+    before, cpu, wall = count(), time.process_time(), time.perf_counter()
+    learn(steps)
+    return count() - before, time.process_time() - cpu, time.perf_counter() - wall
+
+
+def alternate(sides: dict[str, tuple[Callable[[int], None], Callable[[], int]]], chunk_steps: int, chunks: int,
+              warmup: int) -> dict[str, float]:
+    """Median metazoo / raw ratios of steps per CPU-second and per wall-second over alternating rounds."""
+    for learn, _ in sides.values():
+        learn(warmup)
+    cpu_ratios, wall_ratios = [], []
+    rates: dict[str, list[float]] = {name: [] for name in sides}
+    for r in range(chunks):
+        order = list(sides) if r % 2 == 0 else list(reversed(sides))
+        measured = {name: timed_chunk(*sides[name], chunk_steps) for name in order}
+        per_cpu = {name: n / max(cpu, 1e-9) for name, (n, cpu, _) in measured.items()}
+        per_wall = {name: n / max(wall, 1e-9) for name, (n, _, wall) in measured.items()}
+        cpu_ratios.append(per_cpu["metazoo"] / per_cpu["raw"])
+        wall_ratios.append(per_wall["metazoo"] / per_wall["raw"])
+        for name in sides:
+            rates[name].append(per_cpu[name])
+    return {"metazoo": statistics.median(rates["metazoo"]), "raw": statistics.median(rates["raw"]),
+            "ratio_cpu": statistics.median(cpu_ratios), "ratio_wall": statistics.median(wall_ratios)}
 
 
 def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
@@ -79,22 +109,25 @@ def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
             "fit_rate": data.size * epochs / fit_s, "epochs": epochs}
 
 
-def measure(method: str, agent: str, family: str, steps: int, offline_steps: int,
-            overrides: list[str], raw_cache: dict[str, float]) -> dict[str, Any]:
-    """One row: metazoo's rate, raw SB3's, and the offline phase of ``method`` with ``agent``."""
+def measure(method: str, agent: str, family: str, chunk_steps: int, chunks: int, offline_steps: int,
+            overrides: list[str]) -> dict[str, Any]:
+    """One row: metazoo's and raw SB3's rates, alternated in this process, and ``method``'s offline phase."""
     row: dict[str, Any] = {"method": method, "agent": agent}
     exp = resolve(method=method, agent=agent, family=family, preset="cpu",
                   overrides=["experiment.total_steps=100000000", *overrides_for(method, overrides)])
+    if family not in RAW_ENVS:
+        raise ValueError(f"no plain gymnasium env to compare {family!r} with; use one of {sorted(RAW_ENVS)}")
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer.start(exp, Path(tmp) / "run", Progress(enabled=False))
         row.update(offline_phase(trainer, offline_steps))
         trainer.agent = trainer._build_agent()
-        started = time.perf_counter()
-        trainer.agent.learn(steps, trainer.method.callbacks())
-        row["metazoo"] = trainer.agent.num_timesteps / (time.perf_counter() - started)
-    if agent not in raw_cache and family in RAW_ENVS:
-        raw_cache[agent] = raw_sb3_rate(exp, RAW_ENVS[family], steps, exp.settings.seed)
-    row["raw"] = raw_cache.get(agent)
+        ours, callbacks = trainer.agent, trainer.method.callbacks()
+        raw = raw_sb3_model(exp, RAW_ENVS[family], exp.settings.seed)
+        warmup = int(getattr(exp.agent, "learning_starts", 0)) + chunk_steps
+        row.update(alternate({
+            "metazoo": (lambda n: ours.learn(n, callbacks), lambda: ours.num_timesteps),
+            "raw": (lambda n: raw.learn(n, reset_num_timesteps=False), lambda: raw.num_timesteps),
+        }, chunk_steps, chunks, warmup))
     return row
 
 
@@ -104,13 +137,14 @@ def _num(value: float | None, digits: int = 0) -> str:
 
 def markdown(rows: list[dict[str, Any]], header: str) -> str:
     lines = [header, "",
-             "| method | agent | metazoo steps/s | raw SB3 steps/s | metazoo / raw | offline transitions | "
-             "offline phase s | ARM fit transitions x epochs / s | status |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| method | agent | metazoo steps / CPU-s | raw SB3 steps / CPU-s | metazoo / raw, CPU | "
+             "metazoo / raw, wall | "
+             "offline transitions | offline phase s | ARM fit transitions x epochs / s | status |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        ratio = r["metazoo"] / r["raw"] if r.get("metazoo") and r.get("raw") else None
         lines.append(
-            f"| {r['method']} | {r['agent']} | {_num(r.get('metazoo'))} | {_num(r.get('raw'))} | {_num(ratio, 2)} | "
+            f"| {r['method']} | {r['agent']} | {_num(r.get('metazoo'))} | {_num(r.get('raw'))} | "
+            f"{_num(r.get('ratio_cpu'), 2)} | {_num(r.get('ratio_wall'), 2)} | "
             f"{_num(r.get('offline'))} | {_num(r.get('pretrain_s'), 1)} | {_num(r.get('fit_rate'))} | "
             f"{r.get('status', 'ok')} |")
     return "\n".join(lines) + "\n"
@@ -121,24 +155,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--family", default="pendulum", help="task family (default: pendulum)")
     p.add_argument("--methods", help="comma-separated methods (default: every registered one)")
     p.add_argument("--agents", help="comma-separated agents (default: every registered one)")
-    p.add_argument("--steps", type=int, default=4096, help="env steps learned per measurement (default: 4096)")
+    p.add_argument("--chunk-steps", type=int, default=1024,
+                   help="env steps each side learns per round (default: 1024)")
+    p.add_argument("--chunks", type=int, default=5, help="alternating rounds per row (default: 5)")
     p.add_argument("--offline-steps", type=int, default=2000,
                    help="random-policy transitions a method's fit is timed on (default: 2000)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="[METHOD:]SECTION.KEY=VALUE",
                    help="override a setting, in every method or only in METHOD's rows (repeatable)")
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
+    torch.set_num_threads(1)  # as metazoo's default experiment.torch_threads, on both sides
     reg = plugins.registry()
     methods = args.methods.split(",") if args.methods else reg.names("method")
     agents = args.agents.split(",") if args.agents else reg.names("agent")
     family_cls = reg.get("task_sampler", args.family)
     rows: list[dict[str, Any]] = []
-    raw_cache: dict[str, float] = {}
     for method in methods:
         for agent in agents:
             try:
                 choose_action_kind(family_cls, reg.get("agent", agent))
-                row = measure(method, agent, args.family, args.steps, args.offline_steps, args.overrides, raw_cache)
+                row = measure(method, agent, args.family, args.chunk_steps, args.chunks, args.offline_steps,
+                              args.overrides)
             except Exception as exc:  # one method's failure is a row, not the end of the run
                 traceback.print_exc(file=sys.stderr)
                 row = {"method": method, "agent": agent,
@@ -146,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"[throughput] {method} {agent}: {row.get('status', 'ok')}", file=sys.stderr, flush=True)
     v = versions()
-    header = (f"Throughput on {args.family}, {args.steps} env steps per measurement "
+    header = (f"Throughput on {args.family}, {args.chunks} alternating rounds of {args.chunk_steps} env steps "
               f"(`{' '.join(['python', 'benchmarks/throughput.py', *(argv or sys.argv[1:])])}`); "
               f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch threads "
               f"{torch.get_num_threads()}, torch {v.get('torch')}, SB3 {v.get('stable-baselines3')}.")
