@@ -18,7 +18,7 @@ from metazoo.interfaces import Agent
 from metazoo_agents.config import PPOConfig, SACConfig, SB3Config
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
-COMMON_FIELDS = {"n_envs", "net_arch", "activation", "save_replay_buffer"}
+COMMON_FIELDS = {"n_envs", "net_arch", "activation", "adam_impl", "save_replay_buffer"}
 
 
 class SB3Agent(Agent):
@@ -35,6 +35,8 @@ class SB3Agent(Agent):
         policy = kwargs.pop("policy", "MlpPolicy")
         net = {"net_arch": list(config.net_arch), "activation_fn": ACTIVATIONS[config.activation]}
         net.update(policy_kwargs or {})
+        if config.adam_impl != "default":
+            net["optimizer_kwargs"] = {**net.get("optimizer_kwargs", {}), config.adam_impl: True}
         settings = {k: v for k, v in config.model_dump().items() if k not in COMMON_FIELDS}
         self.model = self.algorithm(
             policy, env, seed=seed, policy_kwargs=net, tensorboard_log=logdir, verbose=0,

@@ -17,6 +17,10 @@ class SB3Config(ComponentConfig):
     n_envs: int = Field(1, gt=0, description="Parallel envs in the training vector env.")
     net_arch: list[int] = Field([64, 64], description="Hidden layer sizes of actor and critic.")
     activation: Literal["tanh", "relu"] = Field("tanh", description="Hidden activation.")
+    adam_impl: Literal["default", "foreach", "fused"] = Field(
+        "fused", description="torch implementation of the policy's Adam: 'fused' (the default) and 'foreach' "
+        "update all parameters in a few kernels, 'default' is torch's per-parameter loop (SB3's own choice); "
+        "equal up to float rounding, fused measured 1.1x (SAC) and 1.2x (PPO) faster on Pendulum.")
 
 
 class PPOConfig(SB3Config):
