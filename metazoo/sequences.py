@@ -79,7 +79,9 @@ class WindowReplayBuffer(ReplayBuffer):
 
     Pass it to an off-policy agent with ``algo_kwargs={"replay_buffer_class": WindowReplayBuffer,
     "replay_buffer_kwargs": {"layout": layout}}``. Windows are rebuilt from the stored transitions of
-    the same env, so a sampled observation equals the one the policy saw when acting.
+    the same env, so a sampled observation equals the one the policy saw when acting, except that once
+    the ring has wrapped a window holds only transitions still stored (its overwritten oldest rows are
+    dropped, never replaced by the newest data).
     """
 
     def __init__(self, buffer_size: int, observation_space: gym.spaces.Space, action_space: gym.spaces.Space,
@@ -131,10 +133,20 @@ class WindowReplayBuffer(ReplayBuffer):
         mask = (steps < count[:, None]).astype(np.float32)
         return rows * mask[:, :, None], mask
 
+    def _stored_before(self, inds: np.ndarray) -> np.ndarray:
+        """How many transitions older than position ``inds`` the buffer still holds.
+
+        Once the ring has wrapped, position ``pos`` holds the oldest transition and ``pos - 1`` the
+        newest: a window reaching back from just after ``pos`` would cross it into the newest data.
+        """
+        return (inds - self.pos) % self.buffer_size if self.full else inds
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        count = self.window_count[batch_inds, env_indices]
-        next_count = self.next_window_count[batch_inds, env_indices]
+        # Windows never cross ``pos``: the rows that were overwritten drop out of the window's oldest end.
+        older = self._stored_before(batch_inds)
+        count = np.minimum(self.window_count[batch_inds, env_indices], older)
+        next_count = np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)
         window, mask = self._windows(batch_inds - 1, env_indices, count)
         next_window, next_mask = self._windows(batch_inds, env_indices, next_count)
         obs = self.layout.join(self.observations[batch_inds, env_indices], window, mask)

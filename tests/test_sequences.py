@@ -144,3 +144,35 @@ def test_window_critic_updates_exactly_like_sb3s_critic_and_skips_the_dead_backw
     assert actions.grad is not None and critic.features_extractor.net.weight.grad is None
     critic(torch.ones(5, 3), torch.zeros(5, 1))[0].sum().backward()  # the critic loss still trains it
     assert critic.features_extractor.net.weight.grad.abs().sum() > 0
+
+
+def _counting_obs(layout: WindowLayout, steps: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Windowed observations of a chain whose state at step t is t: the window holds steps t-c, ..., t-1."""
+    window = np.zeros((len(steps), layout.length, layout.row_dim), dtype=np.float32)
+    for i, (t, c) in enumerate(zip(steps, count, strict=True)):
+        past = np.arange(t - c, t, dtype=np.float32)
+        window[i, :c] = np.stack([past, np.zeros(c), past, past + 1], axis=1)  # rows (s, a, r, s')
+    mask = (np.arange(layout.length)[None, :] < count[:, None]).astype(np.float32)
+    return layout.join(steps[:, None].astype(np.float32), window, mask)
+
+
+def test_window_replay_buffer_windows_never_cross_pos_after_the_ring_wraps():
+    spec = EnvSpec(obs_dim=1, action_dim=1, action_kind="continuous", horizon=1000)
+    layout, size, total = WindowLayout.of(spec, 4), 7, 23
+    box = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+    buffer = WindowReplayBuffer(size, layout.space(), box, "cpu", n_envs=1, layout=layout)
+    for t in range(total):  # one endless episode: every window is full once 4 steps have passed
+        now, after = np.array([t]), np.array([t + 1])
+        buffer.add(_counting_obs(layout, now, np.minimum(now, 4)), _counting_obs(layout, after, np.minimum(after, 4)),
+                   np.zeros((1, 1)), np.array([float(t)]), np.zeros(1), [{}])
+    assert buffer.full and buffer.pos == total % size
+    oldest = total - size  # the step held at position pos
+    samples = buffer._get_samples(np.arange(size))
+    for obs, kind in ((samples.observations, "obs"), (samples.next_observations, "next")):
+        state, window, mask = layout.split(obs)
+        for i in range(size):
+            t = int(state[i, 0])
+            rows = window[i, mask[i] > 0, 0].numpy()
+            first = max(t - 4, oldest)  # a window starts no earlier than the oldest stored transition
+            assert rows.tolist() == list(range(first, t)), (kind, i, t, rows)
+            assert mask[i].tolist() == [1.0] * (t - first) + [0.0] * (4 - t + first)
