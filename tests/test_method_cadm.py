@@ -32,7 +32,6 @@ def test_context_at_step_t_uses_only_this_episodes_transitions_before_t():
     arm = method.arm
     torch.manual_seed(1)
     with torch.no_grad():  # non-trivial standardisation, so that a misplaced row changes the context
-        arm.delta_mean.uniform_(-0.1, 0.1)
         arm.act_mean.fill_(0.3)
         arm.act_std.fill_(2.0)
     n_envs, k, o = 2, SMALL.history_length, spec.obs_dim
@@ -66,6 +65,32 @@ def test_context_at_step_t_uses_only_this_episodes_transitions_before_t():
                 assert np.allclose(new_obs[i, o:], empty, atol=1e-5)
         obs = new_obs
     assert resets >= 2 and checked == 160
+
+
+def test_context_reads_raw_state_differences_and_standardised_actions():
+    """CaDM's default history (`--state_diff 1`): delta s enters the encoder unscaled, the actions standardised."""
+    spec = EnvSpec(obs_dim=3, action_dim=2, action_kind="continuous", horizon=50)
+    arm = Cadm(SMALL, spec=spec, seed=0).arm
+    gen = torch.Generator().manual_seed(0)
+    obs = torch.randn(500, 3, generator=gen)
+    actions = 4 * torch.rand(500, 2, generator=gen) + 1
+    arm.set_normalisation(obs, actions, obs + 5 + 3 * torch.randn(500, 3, generator=gen))  # delta: mean 5, std 3
+    assert torch.allclose(arm.delta_mean, torch.full((3,), 5.0), atol=0.5)  # the targets stay standardised
+    k = SMALL.history_length
+    pairs = torch.randn(4, k, 5, generator=gen)
+    mask = (torch.arange(k)[None, :] < torch.tensor([[0], [3], [7], [k]])).float()
+    rows = torch.cat([pairs[..., :3], (pairs[..., 3:] - arm.act_mean) / arm.act_std], dim=-1) * mask[..., None]
+    expected = arm.context(rows.flatten(1).expand(SMALL.ensemble_size, -1, -1))
+    torch.testing.assert_close(arm.contexts(pairs, mask), expected)
+
+
+def test_discrete_actions_enter_one_hot_without_standardisation():
+    spec = EnvSpec(obs_dim=2, action_dim=3, action_kind="discrete", horizon=50)
+    arm = Cadm(SMALL, spec=spec, seed=0).arm
+    obs = torch.randn(60, 2)
+    arm.set_normalisation(obs, torch.eye(3)[torch.arange(60) % 3], obs + 1)
+    assert arm.act_mean.tolist() == [0.0, 0.0, 0.0] and arm.act_std.tolist() == [1.0, 1.0, 1.0]
+    assert arm.obs_std.min() > 0.5  # the states are still standardised
 
 
 def test_training_samples_pair_past_window_with_next_m_transitions_of_the_same_episode():
@@ -114,4 +139,4 @@ def test_method_contract(agent):
 def test_cli_smoke(tmp_path, agent, family):
     results = smoke_train(tmp_path / "r", "cadm", agent, family, "method.offline_steps=200", "method.epochs=1",
                           "method.ensemble_size=2", "method.dynamics_hidden=[32,32]", total_steps=600)
-    assert results["env_steps"]["offline"] == 200 and results["env_steps"]["total"] >= 600
+    assert results["env_steps"]["offline"] == 200 and results["env_steps"]["total"] == 600

@@ -2,7 +2,10 @@
 
 Everything follows CaDM's code (younggyoseo/CaDM): inputs are standardised with statistics of the
 offline data, the dynamics models predict the standardised state change, the context encoder reads the
-standardised (delta s, a) pairs of the last K steps (zero where the history is shorter).
+(delta s, a) pairs of the last K steps (zero where the history is shorter) with delta s as it is and the
+actions standardised. CaDM's default history of state differences (``--state_diff 1``) gets mean 0 and
+std 1 in ``get_normalization_stats`` (``mlp_cadm_ensemble_cem_dynamics.py``), and so do discrete actions,
+which enter every network one-hot.
 """
 
 from __future__ import annotations
@@ -82,8 +85,14 @@ class CadmARM(ARM):
         return self.spec.obs_dim + self.config.context_dim
 
     def set_normalisation(self, obs: torch.Tensor, actions: torch.Tensor, next_obs: torch.Tensor) -> None:
-        """Standardisation statistics from the offline data (CaDM recomputes them at every fit)."""
-        for key, x in (("obs", obs), ("act", actions), ("delta", next_obs - obs)):
+        """Standardisation statistics from the offline data (CaDM recomputes them at every fit).
+
+        One-hot (discrete) actions keep mean 0 and std 1, as in CaDM.
+        """
+        stats = [("obs", obs), ("delta", next_obs - obs)]
+        if self.spec.action_kind == "continuous":
+            stats.append(("act", actions))
+        for key, x in stats:
             getattr(self, f"{key}_mean").copy_(x.mean(0))
             getattr(self, f"{key}_std").copy_(x.std(0).clamp(min=1e-6))
 
@@ -91,9 +100,9 @@ class CadmARM(ARM):
         return (x - getattr(self, f"{key}_mean")) / getattr(self, f"{key}_std")
 
     def _context_input(self, pairs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Standardised, flattened (..., K, o + a) pairs; rows outside the history stay zero."""
+        """Flattened (..., K, o + a) pairs, delta s raw and actions standardised; rows outside the history stay zero."""
         o = self.spec.obs_dim
-        x = torch.cat([self._norm(pairs[..., :o], "delta"), self._norm(pairs[..., o:], "act")], dim=-1)
+        x = torch.cat([pairs[..., :o], self._norm(pairs[..., o:], "act")], dim=-1)
         return (x * mask.unsqueeze(-1)).flatten(-2)
 
     def contexts(self, pairs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
