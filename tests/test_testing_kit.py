@@ -339,7 +339,7 @@ class CountOnly(PPOAgent):
 
 
 class Lazy(PPOAgent):
-    """Learns only half of what it is asked."""
+    """Learns only a quarter of what it is asked."""
 
     def learn(self, steps, callbacks=()):
         super().learn(steps // 4, callbacks)
@@ -348,7 +348,7 @@ class Lazy(PPOAgent):
 @pytest.mark.parametrize(("agent_cls", "message"), [
     (CannotLoad, "after load\\(\\), num_timesteps is 0, not the saved 64"),
     (CountOnly, "after load\\(\\), predict\\(\\) differs from the saved agent's; save\\(\\) must write the weights"),
-    (Lazy, "num_timesteps is 32 after learn\\(64\\)"),
+    (Lazy, "num_timesteps is 16 after learn\\(64\\)"),
 ])
 def test_check_agent_catches(agent_cls, message):
     with pytest.raises(ContractError, match=rf"check_agent\({agent_cls.__name__}\): {message}"):

@@ -23,7 +23,8 @@ class PPOConfig(SB3Config):
     """Proximal Policy Optimisation (Schulman et al., 2017), SB3's implementation."""
 
     n_envs: int = Field(4, gt=0, description="Parallel envs in the training vector env.")
-    n_steps: int = Field(512, gt=1, description="Steps per env per rollout.")
+    n_steps: int = Field(512, gt=1, description="Steps per env per rollout; the last rollout of a run is cut "
+                         "to the steps left, so that PPO never exceeds its budget.")
     batch_size: int = Field(64, gt=1, description="Minibatch size.")
     n_epochs: int = Field(10, gt=0, description="Optimisation epochs per rollout.")
     gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE lambda.")
