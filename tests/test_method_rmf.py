@@ -109,4 +109,4 @@ def test_method_contract(agent):
 def test_cli_smoke(tmp_path, agent, family):
     results = smoke_train(tmp_path / "r", "rmf", agent, family, "method.window_length=4", "method.hidden_size=8",
                           "method.episodes_per_trial=1", learning_starts=200)
-    assert results["env_steps"]["policy"] >= 400
+    assert results["env_steps"]["policy"] == 400 == results["env_steps"]["budget"]

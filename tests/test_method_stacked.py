@@ -73,4 +73,4 @@ def test_method_contract(agent):
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
     results = smoke_train(tmp_path / "r", "stacked", agent, family, "method.history_length=5")
-    assert results["env_steps"]["policy"] >= 400
+    assert results["env_steps"]["policy"] == 400 == results["env_steps"]["budget"]
