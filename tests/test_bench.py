@@ -29,7 +29,7 @@ from metazoo.bench import (
 )
 from metazoo.errors import ConfigError, RegistryError
 
-TINY = ["--set", "experiment.total_steps=1100", "--set", "experiment.eval_every=500",
+TINY = ["--set", "experiment.total_steps=1200", "--set", "experiment.eval_every=500",
         "--set", "experiment.checkpoint_every=500", "--set", "experiment.eval_episodes=1",
         "--set", "agent.n_steps=64",
         "--set", "emerald:method.offline_steps=200", "--set", "emerald:method.epochs=1"]
@@ -151,7 +151,7 @@ def test_killed_worker_then_rerun_completes_the_grid_without_running_a_cell_twic
         assert sum(m["phase"] == "pretrain" for m in metrics) == 1, cell  # one offline phase per cell
         steps = [m["policy_steps"] for m in metrics if m["phase"] == "eval"]
         assert steps == sorted(set(steps)) and len(steps) == 2, (cell, steps)  # resumed, not replayed
-        assert json.loads((out / cell / "results.json").read_text())["env_steps"]["policy"] >= 1100 - 200
+        assert json.loads((out / cell / "results.json").read_text())["env_steps"]["policy"] >= 1200 - 200
     _check_table(out)
     assert "| PPO |" in text and "| emerald (PPO) |" in text
 
