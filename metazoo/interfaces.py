@@ -334,6 +334,7 @@ class Method(Component):
         venv = method.wrap_env(venv, training=True)    # the observation pipeline
         kwargs = method.agent_kwargs(agent_info)       # {"policy_kwargs": ..., "algo_kwargs": ...}
         callbacks = method.callbacks()                 # auxiliary losses during policy learning
+        facts = method.summary()                       # written into results.json as "method_summary"
         state = method.state_dict(); method.load_state_dict(state)
     """
 
@@ -370,6 +371,10 @@ class Method(Component):
     def callbacks(self) -> list[BaseCallback]:
         """SB3 callbacks that run the method's online losses during policy learning."""
         return []
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready facts about the method's own training (e.g. its update counts), for ``results.json``."""
+        return {}
 
     def state_dict(self) -> dict[str, Any]:
         """Everything learned outside the agent (ARM, encoders, optimisers)."""

@@ -337,6 +337,7 @@ class Trainer:
                           "method": self.method.extra_env_steps,
                           "total": self.offline_steps + policy_steps + self.method.extra_env_steps},
             "eval_episodes": s.eval_episodes,
+            "method_summary": self.method.summary(),
             "regimes": regimes,
             "wall_time_s": round(wall_time, 1),
         }

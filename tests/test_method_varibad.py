@@ -13,6 +13,8 @@ from torch.distributions import Normal, kl_divergence
 
 from metazoo import plugins
 from metazoo.envs import make_vec_env, spec_of
+from metazoo.experiment import resolve
+from metazoo.history import transition_rows
 from metazoo.interfaces import AgentInfo
 from metazoo.testing import check_method
 
@@ -41,17 +43,59 @@ def test_kl_to_previous_posterior_matches_the_analytic_gaussian_formula():
     assert abs(float(got) - by_hand) < 1e-6
 
 
-def test_elbo_kl_term_sums_the_kl_of_every_prefix_when_not_subsampled(pendulum):
+def _original_kl_sum(mean: torch.Tensor, logvar: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+    """The original's KL term (vae.py, ``compute_kl_loss`` then ``compute_loss``), written out: for every trial
+    and every prefix k <= its length, 0.5 (sum log S - sum log E - K + sum E / S + sum (m - mu)^2 / S) with
+    (mu, E) belief k and (m, S) belief k-1 (the prior N(0, I) before belief 0); summed over prefixes and trials."""
+    total = torch.zeros((), dtype=torch.float64)
+    for b, n in enumerate(lengths.tolist()):
+        for k in range(n + 1):
+            mu, log_e = mean[b, k].double(), logvar[b, k].double()
+            m = mean[b, k - 1].double() if k else torch.zeros_like(mu)
+            log_s = logvar[b, k - 1].double() if k else torch.zeros_like(mu)
+            total += 0.5 * (log_s.sum() - log_e.sum() - len(mu) + (log_e.exp() / log_s.exp()).sum()
+                            + ((m - mu) ** 2 / log_s.exp()).sum())
+    return total
+
+
+def test_elbo_kl_term_is_summed_over_prefixes_and_trials_as_the_original(pendulum):
     _, spec = pendulum
     torch.manual_seed(1)
     vae = VariBADVAE(spec, SMALL.model_copy(update={"subsample_elbos": 0, "subsample_decodes": 0}))
-    rows, lengths = torch.randn(2, 6, spec.transition_dim), torch.tensor([6, 4])
+    rows, lengths = torch.randn(3, 6, spec.transition_dim), torch.tensor([6, 4, 5])
     losses = vae.losses(rows, lengths)
     mean, logvar = vae.encoder.prefix_beliefs(rows)
-    kl = kl_to_previous(mean, logvar)
-    expected = (kl[0, :7].sum() + kl[1, :5].sum()) / 2  # prefixes 0..T of each trial, mean over trials
-    assert torch.isclose(losses["kl"], expected, atol=1e-5)
-    assert torch.isclose(losses["total"], losses["reward"] + losses["state"] + 0.1 * losses["kl"], atol=1e-4)
+    assert torch.isclose(losses["kl"].double(), _original_kl_sum(mean, logvar, lengths), rtol=1e-5)
+    assert torch.isclose(losses["total"], losses["reward"] + losses["state"] + 0.1 * losses["kl"], rtol=1e-5)
+
+
+def test_subsampled_elbo_terms_are_distinct_prefixes_of_each_trial(pendulum):
+    _, spec = pendulum
+    torch.manual_seed(2)
+    # 7 ELBO terms of a 6-step trial: drawn without replacement, they are its 7 prefixes, each once
+    vae = VariBADVAE(spec, SMALL.model_copy(update={"subsample_elbos": 7, "subsample_decodes": 3}))
+    rows, lengths = torch.randn(2, 6, spec.transition_dim), torch.tensor([6, 6])
+    mean, logvar = vae.encoder.prefix_beliefs(rows)
+    for _ in range(3):
+        assert torch.isclose(vae.losses(rows, lengths)["kl"].double(), _original_kl_sum(mean, logvar, lengths),
+                             rtol=1e-5)
+    idx, ok = VariBADVAE.elbo_indices(torch.tensor([9, 2]), 4, span=9)
+    assert len(set(idx[0].tolist())) == 4 and idx.max() <= 9 and ok.all()  # distinct where there are enough
+    assert idx[1].max() <= 2  # a trial with 3 prefixes repeats some, within its own length
+    targets, valid = VariBADVAE.decode_indices(torch.tensor([9, 2]), 4, 5, span=9)
+    assert targets.shape == (2, 4, 5) and targets[1].max() <= 1 and valid.all()
+    assert len({tuple(t) for t in targets[0].tolist()}) > 1  # each ELBO term decodes its own targets
+
+
+def test_gru_starts_with_the_originals_orthogonal_weights_and_zero_biases(pendulum):
+    _, spec = pendulum
+    gru = BeliefEncoder(spec, latent_dim=3, hidden_size=16).rnn.gru
+    for name, param in gru.named_parameters():
+        if name.startswith("bias"):
+            assert torch.equal(param, torch.zeros_like(param))
+        else:  # (3H, in): orthonormal rows or columns, whichever are fewer
+            gram = param @ param.T if param.shape[0] <= param.shape[1] else param.T @ param
+            assert torch.allclose(gram, torch.eye(len(gram)), atol=1e-5)
 
 
 def test_belief_survives_an_episode_boundary_inside_a_trial_but_not_a_task_change(pendulum):
@@ -81,6 +125,40 @@ def test_belief_survives_an_episode_boundary_inside_a_trial_but_not_a_task_chang
     # the incremental hidden state equals one GRU pass over the stored trial
     rows = torch.as_tensor(store.trials[0])[None, : sampler.horizon]
     assert torch.allclose(encoder.rnn(rows)[0, -1], mid_hidden[0], atol=1e-5)
+
+
+def test_vae_update_mid_trial_reencodes_the_open_trials_with_the_new_weights(pendulum):
+    sampler, spec = pendulum
+    torch.manual_seed(5)
+    method = VariBAD(SMALL, spec=spec, seed=0)
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
+                                        episodes_per_trial=2, seed=3), training=True)
+    rng = np.random.default_rng(2)
+    method.store.add(rng.normal(size=(30, spec.transition_dim)).astype(np.float32))
+    obs, rows = venv.reset(), []
+    for _ in range(50):  # mid-trial: 50 of 400 steps
+        action = rng.uniform(-2, 2, size=(2, 1)).astype(np.float32)
+        new_obs, reward, _, _ = venv.step(action)
+        rows.append(transition_rows(obs[:, :spec.obs_dim], action, reward, new_obs[:, :spec.obs_dim], spec))
+        obs = new_obs
+    carried_before = venv.history.hidden.clone()
+    assert method.train_vae()
+    trials = torch.as_tensor(np.stack(rows, axis=1))
+    with torch.no_grad():
+        expected = method.vae.encoder.rnn(trials)[:, -1]
+        beliefs = method.vae.encoder.flat_beliefs(trials)[:, -1].numpy()
+    assert torch.allclose(venv.history.hidden, expected, atol=1e-5)
+    assert not torch.allclose(carried_before, expected, atol=1e-3)  # the weights did change
+    assert np.allclose(venv.current_observations()[:, spec.obs_dim:], beliefs, atol=1e-5)
+    assert np.allclose(venv.current_observations()[:, :spec.obs_dim], obs[:, :spec.obs_dim])
+
+
+def test_cpu_preset_gives_the_vae_hundreds_of_updates():
+    for method in ("varibad", "vi-hn"):
+        for family in ("pendulum", "cartpole"):
+            exp = resolve(method=method, agent="sac", family=family, preset="cpu")
+            updates = exp.settings.total_steps // exp.method.update_every * exp.method.updates
+            assert 500 <= updates <= 2000, (method, family, updates)
 
 
 def test_sac_buffer_reencodes_beliefs_with_the_current_encoder(pendulum):
@@ -140,6 +218,7 @@ def test_vae_trains_from_its_store_and_state_round_trips(pendulum):
     for _ in range(30):
         last = method.train_vae()["total"]
     assert method.updates == 31 and method.vae.encoder.version == 31 and np.isfinite(last)
+    assert method.summary() == {"vae_updates": 31}
     copy = VariBAD(SMALL, spec=spec, seed=5)
     copy.load_state_dict(method.state_dict())
     assert copy.updates == 31 and copy.vae.encoder.version == 31 and first > 0
@@ -154,11 +233,17 @@ def test_method_contract(agent):
 
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
-def test_cli_smoke(tmp_path, agent, family):
-    run_smoke(tmp_path, "varibad", agent, family)
+def test_cli_smoke_and_the_vae_update_count_in_the_results(tmp_path, agent, family):
+    results = run_smoke(tmp_path, "varibad", agent, family)
+    updates = results["method_summary"]["vae_updates"]
+    assert updates % 8 == 0  # the cpu preset's 8 gradient steps per VAE call
+    if (agent, family) == ("sac", "pendulum"):
+        # one env: the first trial (2 x 200 steps) ends at step 400, the run's one VAE call (update_every 400)
+        assert updates == 8
 
 
-def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> None:
-    """A tiny ``metazoo train`` run of ``method``; shared by the VI-HN and RNN-HN tests."""
+def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> dict:
+    """A tiny ``metazoo train`` run of ``method`` (shared by the VI-HN and RNN-HN tests); its results."""
     results = smoke_train(tmp_path / "r", method, agent, family, *extra)
     assert results["env_steps"]["total"] >= 400
+    return results

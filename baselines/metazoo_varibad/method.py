@@ -6,7 +6,9 @@ Pieces:
   one step per transition (no window is recomputed) and resets only at a trial boundary, so the belief
   survives an episode boundary inside a trial but not a task change.
 - ``TrialStore``: the VAE's own buffer of complete trials, filled by the training env.
-- ``VAECallback``: VAE updates every ``update_every`` env steps during policy learning.
+- ``VAECallback``: VAE updates every ``update_every`` env steps during policy learning; after each, the open
+  trials of the training env are re-encoded with the new weights (the original's
+  ``encode_running_trajectory``), so no carried belief mixes encoder versions.
 - ``BeliefReplayBuffer`` (SAC): stores each transition once with its position in its trial and re-encodes
   the beliefs of sampled transitions with the *current* encoder over the stored trial prefix.
 """
@@ -57,11 +59,12 @@ class TrialStore:
 
 
 class BeliefHistory(HistoryBuffer):
-    """A one-row history that also advances each env's GRU hidden state, and records trials if asked.
+    """A one-row history that also advances each env's GRU hidden state and keeps each env's open trial.
 
     ``reset(envs)`` with a mask (a trial ended) forgets those envs and hands their finished trials to the
-    store; ``reset()`` with no argument (the vector env was reset) forgets every env and drops its partial
-    trial. ``last_prefix[i]`` is the number of earlier transitions in the trial of env i's newest one.
+    store, if any; ``reset()`` with no argument (the vector env was reset) forgets every env and drops its
+    partial trial. ``last_prefix[i]`` is the number of earlier transitions in the trial of env i's newest one.
+    ``reencode()`` recomputes every hidden state from its open trial with the encoder's current weights.
     """
 
     def __init__(self, num_envs: int, spec: EnvSpec, encoder: BeliefEncoder, store: TrialStore | None) -> None:
@@ -90,9 +93,22 @@ class BeliefHistory(HistoryBuffer):
             self.hidden = self.encoder.rnn.step(torch.as_tensor(rows), self.hidden)
         self.last_prefix = self.steps.copy()
         self.steps += 1
-        if self.store is not None:
-            for i in range(self.num_envs):
-                self.open[i].append(rows[i])
+        for i in range(self.num_envs):
+            self.open[i].append(rows[i])
+
+    @torch.no_grad()
+    def reencode(self) -> None:
+        """Every env's hidden state from one GRU pass over its open trial (the original's
+        ``encode_running_trajectory``), so that no belief mixes weights from before and after an update."""
+        lengths = [len(trial) for trial in self.open]
+        if not max(lengths):
+            return
+        rows = np.zeros((self.num_envs, max(lengths), self.spec.transition_dim), dtype=np.float32)
+        for i, trial in enumerate(self.open):
+            if trial:
+                rows[i, : len(trial)] = np.stack(trial)
+        hidden = self.encoder.rnn(torch.as_tensor(rows))
+        self.hidden = hidden[torch.arange(self.num_envs), torch.as_tensor(lengths)]
 
     def beliefs(self) -> np.ndarray:
         with torch.no_grad():
@@ -117,6 +133,10 @@ class BeliefObservation(HistoryVecEnv):
         for i, info in enumerate(infos):
             info["trial_step"] = int(self.history.last_prefix[i])
         return obs, rewards, dones, infos
+
+    def current_observations(self) -> np.ndarray:
+        """The observations of the latest step, with the beliefs the history holds now."""
+        return self.observe(self._last_obs)
 
 
 class BeliefReplayBuffer(WindowReplayBuffer):
@@ -212,6 +232,10 @@ class VAECallback(BaseCallback):
             losses = self.method.train_vae()
             for k, v in losses.items():
                 self.logger.record(f"vae/{k}", v)
+            acting = self.method.acting
+            if losses and acting is not None:
+                # SB3 acts next on ``new_obs`` (it becomes ``_last_obs``): give it the re-encoded beliefs
+                self.locals["new_obs"][...] = acting.current_observations()
         return True
 
 
@@ -232,13 +256,17 @@ class VariBAD(Method):
         self.store = TrialStore(config.buffer_trials)
         self.rng = np.random.default_rng(seed)
         self.updates = 0
+        self.acting: BeliefObservation | None = None  # the training env, re-encoded after every VAE update
 
     @property
     def trial_length(self) -> int:
         return self.config.episodes_per_trial * self.spec.horizon
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        return BeliefObservation(venv, self.spec, self.vae.encoder, self.store if training else None)
+        wrapped = BeliefObservation(venv, self.spec, self.vae.encoder, self.store if training else None)
+        if training:
+            self.acting = wrapped
+        return wrapped
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
         if agent.on_policy:  # PPO keeps the beliefs seen when acting: detached, as in the original
@@ -252,7 +280,8 @@ class VariBAD(Method):
         return [VAECallback(self)]
 
     def train_vae(self) -> dict[str, float]:
-        """``config.updates`` ELBO gradient steps on trials of the store; the mean losses (empty if no trial yet)."""
+        """``config.updates`` ELBO gradient steps on trials of the store, then the training env's open trials
+        are re-encoded with the new weights; the mean losses (empty, and nothing done, if no trial yet)."""
         if not len(self.store):
             return {}
         sums: dict[str, float] = {}
@@ -269,7 +298,13 @@ class VariBAD(Method):
             self.vae.encoder.version = self.updates  # invalidates beliefs cached by BeliefReplayBuffer
             for k, v in losses.items():
                 sums[k] = sums.get(k, 0.0) + float(v.detach()) / self.config.updates
+        if self.acting is not None:
+            self.acting.history.reencode()
         return sums
+
+    def summary(self) -> dict[str, Any]:
+        """The number of VAE gradient steps taken so far."""
+        return {"vae_updates": self.updates}
 
     def state_dict(self) -> dict[str, Any]:
         """The VAE, its optimiser and counters. The trial store is data, not learned state: a resumed run

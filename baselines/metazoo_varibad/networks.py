@@ -41,7 +41,10 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
 
 
 class TransitionGRU(nn.Module):
-    """A GRU over ReLU embeddings of (a, s', r) of each transition row (VariBAD's encoder body)."""
+    """A GRU over ReLU embeddings of (a, s', r) of each transition row (VariBAD's encoder body).
+
+    The GRU starts as the original's ``RNNEncoder``: orthogonal weight matrices (gain 1), zero biases.
+    """
 
     def __init__(self, spec: EnvSpec, *, hidden_size: int = 128, action_embed: int = 16, state_embed: int = 32,
                  reward_embed: int = 16) -> None:
@@ -52,6 +55,11 @@ class TransitionGRU(nn.Module):
         self.embed_state = nn.Linear(spec.obs_dim, state_embed)
         self.embed_reward = nn.Linear(1, reward_embed)
         self.gru = nn.GRU(action_embed + state_embed + reward_embed, hidden_size, batch_first=True)
+        for name, param in self.gru.named_parameters():  # the original's RNNEncoder initialisation
+            if name.startswith("bias"):
+                nn.init.zeros_(param)
+            else:
+                nn.init.orthogonal_(param)
 
     def embed(self, rows: torch.Tensor) -> torch.Tensor:
         o, a = self.obs_dim, self.action_dim
@@ -68,7 +76,6 @@ class TransitionGRU(nn.Module):
         """The hidden state (B, hidden) after one more row (B, D): the online, incremental update."""
         _, h = self.gru(self.embed(rows)[:, None], hidden[None].contiguous())
         return h[0]
-
 
 
 class BeliefEncoder(nn.Module):
@@ -117,13 +124,37 @@ class VariBADVAE(nn.Module):
         self.state_decoder = mlp(c.latent_dim + o + a, c.decoder_layers, o) if c.decode_state else None
 
     @staticmethod
-    def _indices(lengths: torch.Tensor, count: int, span: int, extra: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, n) indices into 0..lengths+extra-1 and their validity: ``count`` random ones, or all if 0."""
-        limit = lengths + extra
+    def elbo_indices(lengths: torch.Tensor, count: int, span: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, E) belief indices in 0..lengths (the ELBO terms) and their validity.
+
+        ``count`` distinct prefixes per trial, drawn without replacement (with replacement only for a trial
+        with fewer than ``count`` prefixes), as the original's ``compute_loss`` for trials of unequal length;
+        ``count == 0``: every prefix.
+        """
+        limit = lengths + 1
+        steps = torch.arange(span + 1)
         if count == 0:
-            idx = torch.arange(span + extra).expand(len(lengths), -1)
+            idx = steps.expand(len(lengths), -1)
             return idx, (idx < limit[:, None]).float()
-        idx = (torch.rand(len(lengths), count) * limit[:, None]).long()
+        repeated = (torch.rand(len(lengths), count) * limit[:, None]).long()
+        if count > span + 1:
+            return repeated, torch.ones_like(repeated, dtype=torch.float32)
+        keys = torch.rand(len(lengths), span + 1).masked_fill(steps >= limit[:, None], 2.0)
+        distinct = keys.argsort(dim=1)[:, :count]
+        idx = torch.where((limit >= count)[:, None], distinct, repeated)
+        return idx, torch.ones_like(idx, dtype=torch.float32)
+
+    @staticmethod
+    def decode_indices(lengths: torch.Tensor, elbos: int, count: int, span: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, E, Dn) transition indices in 0..lengths-1 decoded by each ELBO term, and their validity.
+
+        Each ELBO term draws its own ``count`` targets, with replacement (the original's
+        ``vae_subsample_decodes``); ``count == 0``: the whole trial for every term.
+        """
+        if count == 0:
+            idx = torch.arange(span).expand(len(lengths), elbos, -1)
+            return idx, (idx < lengths[:, None, None]).float()
+        idx = (torch.rand(len(lengths), elbos, count) * lengths[:, None, None]).long()
         return idx, torch.ones_like(idx, dtype=torch.float32)
 
     def losses(self, rows: torch.Tensor, lengths: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -131,34 +162,34 @@ class VariBADVAE(nn.Module):
 
         For each sampled prefix k (the ELBO term) a latent is drawn from belief k and decodes sampled
         transitions of the *whole* trial (past and future); the KL of belief k is to belief k-1 (k = 0: to
-        N(0, I)). Reconstruction errors are summed over targets and over ELBO terms, then averaged over
-        trials (vae_avg_elbo_terms = vae_avg_reconstruction_terms = False in the original).
+        N(0, I)). As in the original's ``compute_loss`` (vae_avg_elbo_terms = vae_avg_reconstruction_terms =
+        False): reconstruction errors are summed over targets and ELBO terms, then averaged over trials;
+        the KL is summed over ELBO terms *and* over trials.
         """
         c, o, a = self.config, self.spec.obs_dim, self.spec.action_dim
         span = rows.shape[1]
         mean, logvar = self.encoder.prefix_beliefs(rows)
-        rows_b = torch.arange(len(rows))[:, None]
-        e_idx, e_ok = self._indices(lengths, c.subsample_elbos, span, 1)
-        d_idx, d_ok = self._indices(lengths, c.subsample_decodes, span, 0)
-        mu, lv = mean[rows_b, e_idx], logvar[rows_b, e_idx]
+        trial = torch.arange(len(rows))
+        e_idx, e_ok = self.elbo_indices(lengths, c.subsample_elbos, span)
+        d_idx, d_ok = self.decode_indices(lengths, e_idx.shape[1], c.subsample_decodes, span)
+        mu, lv = mean[trial[:, None], e_idx], logvar[trial[:, None], e_idx]
         z = mu + torch.exp(0.5 * lv) * torch.randn_like(mu)  # (B, E, L)
-        target = rows[rows_b, d_idx]  # (B, Dn, D)
-        zz = z[:, :, None].expand(-1, -1, target.shape[1], -1)
-        tt = target[:, None].expand(-1, z.shape[1], -1, -1)
-        weight = e_ok[:, :, None] * d_ok[:, None, :]
+        target = rows[trial[:, None, None], d_idx]  # (B, E, Dn, D)
+        zz = z[:, :, None].expand(-1, -1, target.shape[2], -1)
+        weight = e_ok[:, :, None] * d_ok
         out: dict[str, torch.Tensor] = {}
         total = torch.zeros(())
         if self.reward_decoder is not None:
-            inputs = torch.cat([zz, tt[..., : o + a], tt[..., o + a + 1:]], dim=-1)
-            err = (self.reward_decoder(inputs).squeeze(-1) - tt[..., o + a]).pow(2)
+            inputs = torch.cat([zz, target[..., : o + a], target[..., o + a + 1:]], dim=-1)
+            err = (self.reward_decoder(inputs).squeeze(-1) - target[..., o + a]).pow(2)
             out["reward"] = (err * weight).sum(dim=(1, 2)).mean()
             total = total + c.reward_weight * out["reward"]
         if self.state_decoder is not None:
-            pred = self.state_decoder(torch.cat([zz, tt[..., : o + a]], dim=-1))
-            err = (pred - tt[..., o + a + 1:]).pow(2).mean(-1)
+            pred = self.state_decoder(torch.cat([zz, target[..., : o + a]], dim=-1))
+            err = (pred - target[..., o + a + 1:]).pow(2).mean(-1)
             out["state"] = (err * weight).sum(dim=(1, 2)).mean()
             total = total + c.state_weight * out["state"]
-        kl = kl_to_previous(mean, logvar)[rows_b, e_idx]
-        out["kl"] = (kl * e_ok).sum(1).mean()
+        kl = kl_to_previous(mean, logvar)[trial[:, None], e_idx]
+        out["kl"] = (kl * e_ok).sum()
         out["total"] = total + c.kl_weight * out["kl"]
         return out
