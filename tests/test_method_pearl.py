@@ -9,7 +9,7 @@ from conftest import smoke_train
 from metazoo_agents.agent import PPOAgent, SACAgent
 from metazoo_pearl.config import PearlConfig
 from metazoo_pearl.method import Pearl
-from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior
+from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior, observation_noise
 
 from metazoo.interfaces import AgentInfo
 from metazoo.sequences import WindowLayout
@@ -115,6 +115,40 @@ def test_ppo_encoder_gets_gradient_from_the_value_loss_only():
     values, _, _ = policy.evaluate_actions(obs, actions)
     values.sum().backward()
     assert all(p.grad is not None for p in policy.context_encoder.parameters())
+
+
+def test_observation_noise_is_a_fixed_standard_normal_function_of_each_observation():
+    torch.manual_seed(3)
+    obs, salt = torch.randn(4000, 9), torch.tensor(12345)
+    noise = observation_noise(obs, 3, salt)
+    assert torch.equal(noise[:7], observation_noise(obs[:7], 3, salt))  # the same in any batch
+    assert torch.equal(noise[5:6], observation_noise(obs[5:6].clone(), 3, salt))
+    assert not torch.equal(noise, observation_noise(obs, 3, salt + 1))
+    nearby = obs.clone()
+    nearby[:, 4] = torch.nextafter(nearby[:, 4], torch.tensor(10.0))  # one bit of one column
+    assert (noise - observation_noise(nearby, 3, salt)).abs().mean() > 0.5
+    flat = noise.flatten()
+    assert abs(float(flat.mean())) < 0.05 and abs(float(flat.std()) - 1.0) < 0.05
+    assert abs(float((flat > 1.0).float().mean()) - 0.1587) < 0.02  # the N(0, 1) tail, not a uniform's
+    assert abs(float(torch.corrcoef(noise.T)[0, 1])) < 0.05
+
+
+def test_ppo_ratio_is_exactly_one_before_the_first_update():
+    method = Pearl(SMALL, spec=fake_spec())
+    agent = _agent(PPOAgent, method, n_steps=32, batch_size=16, n_envs=1)
+    model = agent.model
+    pi, vf = model.policy.pi_features_extractor, model.policy.vf_features_extractor
+    assert pi.reproducible and vf.reproducible and pi.encoder is vf.encoder
+    model._setup_learn(32, callback=None)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, n_rollout_steps=32)
+    model.policy.set_training_mode(True)
+    for data in model.rollout_buffer.get(16):  # what PPO.train computes on its first minibatches
+        _, log_prob, _ = model.policy.evaluate_actions(data.observations, data.actions)
+        ratio = torch.exp(log_prob - data.old_log_prob)
+        assert torch.equal(ratio, torch.ones_like(ratio)), ratio
+    with torch.no_grad():  # the policy and the value function read the same z
+        obs = torch.as_tensor(model.rollout_buffer.observations[:4].reshape(4, -1))
+        assert torch.equal(pi(obs), vf(obs))
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])

@@ -93,6 +93,29 @@ def test_rl_loss_reaches_the_recurrent_encoder_through_the_hypernetwork():
     assert encoder.features_dim == 3 + 5
 
 
+def test_task_embedding_is_a_tanh_of_the_gru_state_bounded_in_minus_one_one():
+    torch.manual_seed(4)
+    spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
+    layout = WindowLayout.of(spec, 4)
+    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=25, hidden_size=8)
+    with torch.no_grad():
+        encoder.embed.weight.mul_(50.0)  # pre-activations far outside (-1, 1)
+        obs = torch.as_tensor(layout.join(np.random.randn(64, 3), 3 * np.random.randn(64, 4, spec.transition_dim),
+                                          np.ones((64, 4))))
+        state, window, mask = layout.split(obs)
+        pre = encoder.embed(encoder.rnn(window)[:, -1])
+        features = encoder(obs)
+    embedding = features[:, 3:]
+    assert pre.abs().max() > 5 and embedding.shape == (64, 25)
+    assert embedding.abs().max() <= 1.0 and torch.allclose(embedding, torch.tanh(pre), atol=1e-6)
+    assert torch.equal(features[:, :3], state)
+
+
+def test_hypernetwork_trunk_is_tanh_as_the_originals_hidden_layers():
+    hn = HyperNetwork(3, 4, [5], 2, trunk=[7])
+    assert [type(m) for m in hn.trunk] == [nn.Linear, nn.Tanh]
+
+
 def test_method_wiring_per_agent():
     spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
     method = RNNHN(SMALL, spec=spec)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperSACPolicy
 from metazoo_varibad.method import BeliefReplayBuffer, VAECallback
 from metazoo_vihn.config import VIHNConfig
 from metazoo_vihn.method import VIHN
+from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
 from metazoo.interfaces import AgentInfo, EnvSpec
 from metazoo.testing import check_method
@@ -27,8 +30,12 @@ def test_wiring_hypernetwork_policy_on_the_belief_and_varibad_buffer_for_sac():
     assert ppo["algo_kwargs"]["policy"] is HyperActorCriticPolicy
     assert sac["algo_kwargs"]["policy"] is HyperSACPolicy
     assert sac["algo_kwargs"]["replay_buffer_class"] is BeliefReplayBuffer
-    assert ppo["policy_kwargs"] == {"state_dim": 3, "hyper_layers": [6]}  # belief -> 25-d (here 6) embedding
-    assert any(isinstance(cb, VAECallback) for cb in method.callbacks())
+    assert ppo["policy_kwargs"] == {"state_dim": 3, "hyper_layers": [6],  # belief -> 25-d (here 6) embedding
+                                    "features_extractor_class": BeliefNormalizer,
+                                    "features_extractor_kwargs": {"state_dim": 3}}
+    assert sac["policy_kwargs"] == ppo["policy_kwargs"]
+    kinds = [type(cb) for cb in method.callbacks()]
+    assert VAECallback in kinds and BeliefStatsCallback in kinds
 
 
 def test_policy_on_the_belief_is_the_same_for_every_belief_at_init_and_rl_loss_leaves_the_vae_alone():
@@ -43,6 +50,52 @@ def test_policy_on_the_belief_is_the_same_for_every_belief_at_init_and_rl_loss_l
     assert torch.allclose(mean[0], mean[1])
     vae_params = {id(p) for p in method.vae.parameters()}
     assert not any(id(p) in vae_params for p in policy.parameters())  # the RL loss cannot train the encoder
+
+
+def test_belief_is_standardised_by_running_statistics_then_embedded_by_linear_and_tanh():
+    torch.manual_seed(1)
+    method = VIHN(SMALL, spec=SPEC)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
+    kwargs = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))["policy_kwargs"]
+    policy = HyperActorCriticPolicy(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **kwargs)
+    normalizer = policy.features_extractor
+    assert isinstance(normalizer, BeliefNormalizer)
+    rng = np.random.default_rng(0)
+    first, second = rng.normal(4.0, 3.0, size=(50, 6)), rng.normal(-1.0, 0.5, size=(70, 6))
+    normalizer.update(first)
+    normalizer.update(second)
+    both = np.concatenate([first, second])
+    count = 1e-4 + len(both)  # the original's RunningMeanStd starts from (0, 1) with a count of 1e-4
+    mean = (1e-4 * 0.0 + both.sum(0)) / count
+    var = (1e-4 * 1.0 + ((both - both.mean(0)) ** 2).sum(0) + (both.mean(0)) ** 2 * 1e-4 * len(both) / count) / count
+    assert np.allclose(normalizer.belief_mean.numpy(), mean, atol=1e-4)
+    assert np.allclose(normalizer.belief_var.numpy(), var, rtol=1e-3)
+    obs = torch.as_tensor(np.concatenate([rng.normal(size=(4, 3)), both[:4]], axis=1), dtype=torch.float32)
+    features = normalizer(obs)
+    expected = (both[:4] - mean) / np.sqrt(var + 1e-8)
+    assert torch.equal(features[:, :3], obs[:, :3]) and np.allclose(features[:, 3:].numpy(), expected, atol=1e-4)
+    trunk = policy.mlp_extractor.policy_net.net.trunk
+    assert [type(m) for m in trunk] == [torch.nn.Linear, torch.nn.Tanh] and trunk[0].out_features == 6
+    assert any(k.endswith("belief_mean") for k in policy.state_dict())  # saved with the policy
+
+
+def test_stats_callback_updates_every_normaliser_of_a_sac_policy():
+    method = VIHN(SMALL, spec=SPEC)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
+    kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["policy_kwargs"]
+    policy = HyperSACPolicy(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **kwargs)
+    callback = BeliefStatsCallback(3)
+    callback.model = SimpleNamespace(policy=policy)
+    obs = np.random.default_rng(1).normal(2.0, 1.0, size=(20, 2, 3 + 2 * SMALL.latent_dim)).astype(np.float32)
+    for step in obs:
+        callback.locals = {"new_obs": step}
+        callback._on_step()
+    callback._on_rollout_end()
+    normalizers = [m for m in policy.modules() if isinstance(m, BeliefNormalizer)]
+    assert len(normalizers) == 3  # actor, critic, critic target
+    beliefs = obs.reshape(40, -1)[:, 3:]
+    for n in normalizers:
+        assert np.allclose(n.belief_mean.numpy(), beliefs.sum(0) / (40 + 1e-4), atol=1e-4)
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])

@@ -6,6 +6,8 @@ it, and returns ``[s | z]`` with z ~ q(z | c) by reparameterisation. The actor's
 critic's (value function's) z carries the gradient of the critic loss plus ``kl_weight`` x KL to the
 prior, which ``_add_to_backward`` adds in the same backward pass: the encoder is trained by exactly
 ``critic_loss + kl_weight * KL`` through the critic's optimiser, as in PEARL, without touching SB3's losses.
+With PPO, z's noise is derived from the observation (``observation_noise``), so PPO's probability ratio
+compares the same z before and after an update.
 """
 
 from __future__ import annotations
@@ -22,12 +24,39 @@ from torch.nn import functional as F
 
 from metazoo.sequences import WindowLayout, WindowSACPolicy
 
+_LOW32 = 0xFFFFFFFF
+
+
+def _mix32(h: torch.Tensor) -> torch.Tensor:
+    """A 32-bit integer hash (Mueller's ``0x45d9f3b`` mixer) on int64 tensors holding values below 2^32;
+    products stay below 2^59, so nothing overflows."""
+    h = (((h >> 16) ^ h) * 0x45D9F3B) & _LOW32
+    h = (((h >> 16) ^ h) * 0x45D9F3B) & _LOW32
+    return (h >> 16) ^ h
+
+
+def observation_noise(observations: torch.Tensor, dim: int, salt: torch.Tensor) -> torch.Tensor:
+    """Standard normal noise (B, dim) that is a fixed function of each observation's float32 bits and ``salt``.
+
+    The same observation always gets the same noise, in any batch, so a z drawn from it when acting is drawn
+    again, exactly, whenever that observation is evaluated later; distinct observations get independent-looking
+    draws. Bits are hashed per column, summed, hashed again, then turned into Gaussians by Box-Muller.
+    """
+    bits = observations.detach().float().contiguous().view(torch.int32).long() & _LOW32
+    columns = torch.arange(bits.shape[1], device=bits.device)
+    row = _mix32(_mix32(bits ^ _mix32(columns + salt)).sum(dim=1) & _LOW32)
+    draws = _mix32(row[:, None] ^ _mix32(torch.arange(2 * dim, device=bits.device) + salt + bits.shape[1]))
+    uniform = (draws.double() + 0.5) / 2.0**32
+    u1, u2 = uniform[:, :dim], uniform[:, dim:]
+    return (torch.sqrt(-2.0 * torch.log(u1)) * torch.cos(2.0 * torch.pi * u2)).to(observations.dtype)
+
 
 class PosteriorEncoder(nn.Module):
     """q(z | c) = prod_n N(mu_n, var_n): an MLP maps each context row to one Gaussian factor.
 
     The product of the valid rows' factors is Gaussian with precision ``sum_n 1 / var_n`` and mean
     ``var * sum_n mu_n / var_n``; an empty context gives the prior N(0, I) (PEARL, Eq. 4 and App. A).
+    ``noise_salt`` (drawn from torch's seeded generator, saved with the weights) keys ``observation_noise``.
     """
 
     def __init__(self, *, input_dim: int, latent_dim: int, hidden: list[int], min_variance: float = 1e-7) -> None:
@@ -36,6 +65,7 @@ class PosteriorEncoder(nn.Module):
         self.latent_dim = latent_dim
         self.min_variance = min_variance
         self.net = nn.Sequential(*create_mlp(input_dim, 2 * latent_dim, list(hidden), nn.ReLU))
+        self.register_buffer("noise_salt", torch.randint(0, 2**31, ()))
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
@@ -80,21 +110,25 @@ def _add_to_backward(x: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
 
 
 class PearlExtractor(BaseFeaturesExtractor):
-    """``[s | window | mask]`` -> ``[s | z]``, z ~ q(z | c) by reparameterisation.
+    """``[s | window | mask]`` -> ``[s | z]``, z ~ q(z | c) by reparameterisation, z = mean + sqrt(var) * eps.
 
     ``detach=True`` (the actor's extractor): z carries no gradient. Otherwise (the critic's) the
     critic loss trains the encoder, and ``kl_weight`` x mean KL(q(z|c) || N(0, I)) joins its gradient.
+    ``reproducible=True`` (PPO): eps is ``observation_noise`` of the observation instead of a fresh draw, so
+    the z an action was taken with is the z its log-probability is evaluated with later (PPO's ratio is 1
+    before the first update), and the policy and the value function share one sample per observation.
     The encoder is held as a plain attribute, not a submodule: it belongs to the policy, and SAC's
     Polyak update must not average it with itself.
     """
 
     def __init__(self, observation_space: gym.spaces.Box, *, layout: WindowLayout, encoder: PosteriorEncoder,
-                 kl_weight: float, detach: bool = False) -> None:
+                 kl_weight: float, detach: bool = False, reproducible: bool = False) -> None:
         super().__init__(observation_space, features_dim=layout.obs_dim + encoder.latent_dim)
         self.layout = layout
         object.__setattr__(self, "encoder", encoder)
         self.kl_weight = kl_weight
         self.detach = detach
+        self.reproducible = reproducible
 
     def posterior(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(state, mean, variance) of a batch of windowed observations."""
@@ -102,14 +136,17 @@ class PearlExtractor(BaseFeaturesExtractor):
         mean, var = self.encoder(window, mask)
         return state, mean, var
 
+    def noise(self, observations: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """The eps of z = mean + sqrt(var) * eps for each observation."""
+        if self.reproducible:
+            return observation_noise(observations, mean.shape[1], self.encoder.noise_salt)
+        return torch.randn_like(mean)
+
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        if self.detach:
-            with torch.no_grad():
-                state, mean, var = self.posterior(observations)
-                return torch.cat([state, mean + var.sqrt() * torch.randn_like(mean)], dim=1)
-        state, mean, var = self.posterior(observations)
-        features = torch.cat([state, mean + var.sqrt() * torch.randn_like(mean)], dim=1)
-        if torch.is_grad_enabled() and self.kl_weight > 0:
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.detach):
+            state, mean, var = self.posterior(observations)
+            features = torch.cat([state, mean + var.sqrt() * self.noise(observations, mean)], dim=1)
+        if torch.is_grad_enabled() and not self.detach and self.kl_weight > 0:
             features = _add_to_backward(features, self.kl_weight * kl_to_prior(mean, var).mean())
         return features
 
@@ -153,10 +190,12 @@ class PearlSACPolicy(_SharedEncoderPolicy, WindowSACPolicy):
 
 
 class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
-    """PPO's policy with PEARL's encoder: trained by the value loss (plus the KL), detached for the policy."""
+    """PPO's policy with PEARL's encoder: trained by the value loss (plus the KL), detached for the policy;
+    z's noise is a function of the observation (``PearlExtractor.reproducible``)."""
 
     def __init__(self, *args: Any, context_encoder_kwargs: dict[str, Any], **kwargs: Any) -> None:
         self.context_encoder_kwargs = dict(context_encoder_kwargs)
         kwargs["share_features_extractor"] = False
         super().__init__(*args, **kwargs)
         self.pi_features_extractor.detach = True
+        self.pi_features_extractor.reproducible = self.vf_features_extractor.reproducible = True

@@ -12,8 +12,8 @@ SB3 wiring (the smallest overrides that put a generated network where SB3 has an
 - SAC: ``HyperSACPolicy`` builds ``HyperActor`` (``latent_pi`` generated, ``mu`` / ``log_std`` slices of its
   output) and ``HyperCritic`` (each Q network generated, on [s, a]).
 
-Features are ``[s (state_dim) | task embedding]``: the observation itself for VI-HN (state and VariBAD
-belief), or the output of ``RecurrentTaskEncoder`` for RNN-HN.
+Features are ``[s (state_dim) | task embedding]``: the state and the normalised VariBAD belief for VI-HN
+(``metazoo_vihn.networks.BeliefNormalizer``), or the output of ``RecurrentTaskEncoder`` for RNN-HN.
 """
 
 from __future__ import annotations
@@ -55,8 +55,9 @@ def default_init(layer: nn.Linear, last: bool) -> None:
 class HyperNetwork(nn.Module):
     """Generates the base MLP ``in_dim -> hidden... -> out_dim`` from an embedding and evaluates it.
 
-    ``trunk`` are the hypernetwork's own hidden layers over the embedding (ReLU; ``hypernet_layers=[]`` in
-    the original, i.e. linear heads on the embedding); one head per base layer outputs its weight and bias.
+    ``trunk`` are the hypernetwork's own hidden layers over the embedding (tanh, the original policy's
+    activation for its latent embedding and ``hypernet_layers``; ``hypernet_layers=[]`` there, i.e. linear heads
+    on the embedding); one head per base layer outputs its weight and bias.
     """
 
     def __init__(self, in_dim: int, embed_dim: int, hidden: Sequence[int], out_dim: int, *,
@@ -68,7 +69,7 @@ class HyperNetwork(nn.Module):
         layers: list[nn.Module] = []
         width = embed_dim
         for h in trunk:
-            layers += [nn.Linear(width, h), nn.ReLU()]
+            layers += [nn.Linear(width, h), nn.Tanh()]
             width = h
         self.trunk = nn.Sequential(*layers)
         self.heads = nn.ModuleList(nn.Linear(width, o * i + o) for o, i in self.shapes)
@@ -245,10 +246,11 @@ def hyper_kwargs(on_policy: bool, state_dim: int, hyper_layers: Sequence[int]) -
 
 
 class RecurrentTaskEncoder(BaseFeaturesExtractor):
-    """RNN-HN's encoder: VariBAD's GRU body over the windowed history, then a linear task embedding.
+    """RNN-HN's encoder: VariBAD's GRU body over the windowed history, then a linear + tanh task embedding.
 
-    Reads ``[s | window | mask]`` (metazoo.sequences.WindowLayout) and returns ``[s | e]``; trained by the
-    RL loss through the hypernetwork.
+    Reads ``[s | window | mask]`` (metazoo.sequences.WindowLayout) and returns ``[s | e]``, e in (-1, 1)^25
+    (the original policy's ``latent_encoder``, a linear layer and its tanh activation); trained by the RL
+    loss through the hypernetwork.
     """
 
     def __init__(self, observation_space: gym.spaces.Box, *, spec: EnvSpec, length: int, embed_dim: int = 25,
@@ -262,4 +264,4 @@ class RecurrentTaskEncoder(BaseFeaturesExtractor):
         state, window, mask = self.layout.split(observations)
         count = mask.sum(1).round().long()
         hidden = self.rnn(window[:, : max(int(count.max()), 1)])[torch.arange(len(count)), count]
-        return torch.cat([state, self.embed(hidden)], dim=1)
+        return torch.cat([state, torch.tanh(self.embed(hidden))], dim=1)

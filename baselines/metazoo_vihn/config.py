@@ -10,7 +10,8 @@ from pydantic import Field
 class VIHNConfig(VariBADConfig):
     """VariBAD's VAE settings, and the hypernetwork that turns the belief into the actor and the critic."""
 
-    task_embed_dim: int = Field(25, gt=0, description="The belief [mean, logvar] is embedded (linear + ReLU) to "
-                                "this size before the hypernetwork's heads (policy_latent_embedding_dim, 25).")
+    task_embed_dim: int = Field(25, gt=0, description="The normalised belief [mean, logvar] is embedded (linear + "
+                                "tanh) to this size before the hypernetwork's heads (the original's latent_encoder, "
+                                "policy_latent_embedding_dim).")
     hyper_layers: list[int] = Field([], description="Further hidden layers of the hypernetwork "
                                     "(hypernet_layers=[] in the original).")

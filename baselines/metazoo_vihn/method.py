@@ -1,5 +1,6 @@
-"""VI-HN as a metazoo method: VariBAD's encoder, trained by its ELBO only, gives a belief that a
-hypernetwork turns into the actor and the critic; the base networks see the state only."""
+"""VI-HN as a metazoo method: VariBAD's encoder, trained by its ELBO only, gives a belief that is standardised by
+running statistics and embedded (linear + tanh, 25-d) by the hypernetwork, which turns it into the actor and the
+critic; the base networks see the state only."""
 
 from __future__ import annotations
 
@@ -7,13 +8,15 @@ from typing import Any
 
 from metazoo_rnnhn.networks import hyper_kwargs
 from metazoo_varibad.method import VariBAD
+from stable_baselines3.common.callbacks import BaseCallback
 
 from metazoo.interfaces import AgentInfo
 from metazoo_vihn.config import VIHNConfig
+from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
 
 class VIHN(VariBAD):
-    """VI-HN (Beck et al., 2022): VariBAD's belief (detached) -> 25-d embedding -> hypernetwork -> actor / critic."""
+    """VI-HN (Beck et al., 2022): VariBAD's belief (detached, normalised) -> tanh embedding -> hypernetwork."""
 
     name = "vi-hn"
     config_model = VIHNConfig
@@ -24,5 +27,9 @@ class VIHN(VariBAD):
         hyper = hyper_kwargs(agent.on_policy, self.spec.obs_dim, [self.config.task_embed_dim,
                                                                   *self.config.hyper_layers])
         kwargs.setdefault("algo_kwargs", {}).update(hyper["algo_kwargs"])
-        kwargs["policy_kwargs"] = hyper["policy_kwargs"]
+        kwargs["policy_kwargs"] = {**hyper["policy_kwargs"], "features_extractor_class": BeliefNormalizer,
+                                   "features_extractor_kwargs": {"state_dim": self.spec.obs_dim}}
         return kwargs
+
+    def callbacks(self) -> list[BaseCallback]:
+        return [*super().callbacks(), BeliefStatsCallback(self.spec.obs_dim)]
