@@ -34,6 +34,7 @@ class VariBADConfig(ComponentConfig):
                                  "(vae_subsample_elbos=50; 0: every prefix).")
     subsample_decodes: int = Field(50, ge=0, description="Reconstruction targets sampled per trial "
                                    "(vae_subsample_decodes=50; 0: the whole trial).")
-    update_every: int = Field(200, gt=0, description="Env steps between VAE updates (the original: one update "
-                              "per policy update of 16x200 frames; more often here, budgets being smaller).")
-    updates: int = Field(1, gt=0, description="VAE gradient steps per update (num_vae_updates=1).")
+    update_every: int = Field(200, gt=0, description="Env steps between VAE calls (the original: one call per "
+                              "policy update of 16 x 200-800 frames; more often here, budgets being smaller).")
+    updates: int = Field(1, gt=0, description="VAE gradient steps per call (num_vae_updates: 1 on the MuJoCo "
+                         "tasks, 3-5 elsewhere); the run's total goes into results.json (method_summary.vae_updates).")
