@@ -127,12 +127,17 @@ def test_belief_survives_an_episode_boundary_inside_a_trial_but_not_a_task_chang
     assert torch.allclose(encoder.rnn(rows)[0, -1], mid_hidden[0], atol=1e-5)
 
 
+def _training_env(method: VariBAD, sampler, seed: int):
+    """``method``'s training pipeline over two Pendulum envs with trials of two episodes."""
+    return method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
+                                        episodes_per_trial=2, seed=seed), training=True)
+
+
 def test_vae_update_mid_trial_reencodes_the_open_trials_with_the_new_weights(pendulum):
     sampler, spec = pendulum
     torch.manual_seed(5)
     method = VariBAD(SMALL, spec=spec, seed=0)
-    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
-                                        episodes_per_trial=2, seed=3), training=True)
+    venv = _training_env(method, sampler, seed=3)
     rng = np.random.default_rng(2)
     method.store.add(rng.normal(size=(30, spec.transition_dim)).astype(np.float32))
     obs, rows = venv.reset(), []
@@ -165,8 +170,7 @@ def test_sac_buffer_reencodes_beliefs_with_the_current_encoder(pendulum):
     sampler, spec = pendulum
     torch.manual_seed(3)
     method = VariBAD(SMALL, spec=spec, seed=0)
-    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
-                                        episodes_per_trial=2, seed=1), training=True)
+    venv = _training_env(method, sampler, seed=1)
     kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["algo_kwargs"]
     buffer = BeliefReplayBuffer(1000, venv.observation_space, venv.action_space, "cpu", n_envs=2,
                                 **kwargs["replay_buffer_kwargs"])

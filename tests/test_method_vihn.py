@@ -38,12 +38,19 @@ def test_wiring_hypernetwork_policy_on_the_belief_and_varibad_buffer_for_sac():
     assert VAECallback in kinds and BeliefStatsCallback in kinds
 
 
-def test_policy_on_the_belief_is_the_same_for_every_belief_at_init_and_rl_loss_leaves_the_vae_alone():
-    torch.manual_seed(0)
+def _policy(on_policy: bool):
+    """A VI-HN method and the hypernetwork policy its agent kwargs build (PPO or SAC), with [8] base layers."""
     method = VIHN(SMALL, spec=SPEC)
     obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
-    kwargs = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))["policy_kwargs"]
-    policy = HyperActorCriticPolicy(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **kwargs)
+    kwargs = method.agent_kwargs(AgentInfo("ppo" if on_policy else "sac", on_policy, ("continuous",)))
+    policy_cls = HyperActorCriticPolicy if on_policy else HyperSACPolicy
+    return method, policy_cls(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8],
+                              **kwargs["policy_kwargs"])
+
+
+def test_policy_on_the_belief_is_the_same_for_every_belief_at_init_and_rl_loss_leaves_the_vae_alone():
+    torch.manual_seed(0)
+    method, policy = _policy(on_policy=True)
     obs = torch.randn(2, 3 + 2 * SMALL.latent_dim)
     obs[1, :3] = obs[0, :3]
     mean = policy.get_distribution(obs).distribution.mean
@@ -54,10 +61,7 @@ def test_policy_on_the_belief_is_the_same_for_every_belief_at_init_and_rl_loss_l
 
 def test_belief_is_standardised_by_running_statistics_then_embedded_by_linear_and_tanh():
     torch.manual_seed(1)
-    method = VIHN(SMALL, spec=SPEC)
-    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
-    kwargs = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))["policy_kwargs"]
-    policy = HyperActorCriticPolicy(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **kwargs)
+    _, policy = _policy(on_policy=True)
     normalizer = policy.features_extractor
     assert isinstance(normalizer, BeliefNormalizer)
     rng = np.random.default_rng(0)
@@ -80,10 +84,7 @@ def test_belief_is_standardised_by_running_statistics_then_embedded_by_linear_an
 
 
 def test_stats_callback_updates_every_normaliser_of_a_sac_policy():
-    method = VIHN(SMALL, spec=SPEC)
-    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
-    kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["policy_kwargs"]
-    policy = HyperSACPolicy(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **kwargs)
+    _, policy = _policy(on_policy=False)
     callback = BeliefStatsCallback(3)
     callback.model = SimpleNamespace(policy=policy)
     obs = np.random.default_rng(1).normal(2.0, 1.0, size=(20, 2, 3 + 2 * SMALL.latent_dim)).astype(np.float32)
