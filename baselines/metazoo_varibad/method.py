@@ -213,7 +213,10 @@ class BeliefReplayBuffer(WindowReplayBuffer):
 
 
 class VAECallback(BaseCallback):
-    """Runs the method's VAE updates every ``update_every`` env steps and links the SAC buffer's encoder."""
+    """Runs the method's VAE updates every ``update_every`` env steps and links the SAC buffer's encoder.
+
+    After an update, the observation SB3 acts on next (``new_obs``) gets the beliefs re-encoded with the new
+    weights, so the next action already uses them."""
 
     def __init__(self, method: VariBAD) -> None:
         super().__init__()
