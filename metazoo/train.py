@@ -338,6 +338,7 @@ class Trainer:
                           "total": self.offline_steps + policy_steps + self.method.extra_env_steps,
                           "budget": s.total_steps},
             "eval_episodes": s.eval_episodes,
+            "method_summary": self.method.summary(),
             "regimes": regimes,
             "wall_time_s": round(wall_time, 1),
         }
