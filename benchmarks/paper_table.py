@@ -6,13 +6,16 @@
 Cells are mean ± std over seeds of each run's regime mean, with the number of seeds; the paper's
 numbers (8 seeds, paper budget: Table 1's moderate / extreme, Table 2's single test number; Meta-World:
 success rates in %, Table 4's one number per ML1 task, Table 3's train / test for ML10) stand last.
+A family with ``oracle`` runs also gets, per regime, each row's gap closed, (method - plain) /
+(oracle - plain) in % against the plain row of the same agent, and its Welch p against plain.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 
-from metazoo.report import collect, load_runs
+from metazoo.report import ORACLE_METHOD, Entry, collect, load_runs, mark_gap_closed
 
 #: Paper Table 1 (moderate, extreme) and Table 2 (HalfCheetah direction, one number).
 PAPER = {
@@ -60,7 +63,7 @@ for _key, _rates in PAPER_ML1.items():
         PAPER.setdefault(_key, {})[f"metaworld-ml1-{_task}"] = (_rate,)
 for _key, _rates in PAPER_ML10.items():
     PAPER.setdefault(_key, {})["metaworld-ml10"] = _rates
-ORDER = ["none", "stacked", "ep", "cadm", "pearl", "varibad", "rmf", "vi-hn", "rnn-hn", "emerald"]
+ORDER = ["none", "stacked", "ep", "cadm", "pearl", "varibad", "rmf", "vi-hn", "rnn-hn", "emerald", ORACLE_METHOD]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -71,17 +74,31 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
+    """A row's cells of one regime: mean ± std, then (with an oracle row) gap closed and p against plain."""
+    shown = [f"{scale * entry.mean:.1f} ± {scale * entry.std:.1f}" if entry else ""]
+    if gapped:
+        shown += ["" if entry is None or math.isnan(entry.gap) else f"{entry.gap:.0f}%",
+                  "" if entry is None or math.isnan(entry.p_plain) else f"{entry.p_plain:.2g}"]
+    return shown
+
+
 def table(paths: list[str], families: str, regimes: str) -> str:
     """The Markdown tables, one per family with runs in ``paths``, beside the paper's numbers."""
     columns = regimes.split(",")
-    entries = {(e.family, e.regime, e.agent, e.method): e for e in collect(load_runs(paths))}
+    found = collect(load_runs(paths))
+    mark_gap_closed(found)
+    entries = {(e.family, e.regime, e.agent, e.method): e for e in found}
     lines: list[str] = []
     for family in families.split(","):
         if not any(key[0] == family and key[1] in columns for key in entries):
             continue
+        gapped = any(key[0] == family and key[3] == ORACLE_METHOD for key in entries)
+        heads = [h for r in columns for h in ([f"{r} (metazoo, cpu)"]
+                                              + ([f"{r} gap closed", f"{r} p vs plain"] if gapped else []))]
         lines += ["", f"### {family}", ""]
-        lines.append("| method | " + " | ".join(f"{r} (metazoo, cpu)" for r in columns) + " | seeds | paper |")
-        lines.append("|---" * (len(columns) + 3) + "|")
+        lines.append("| method | " + " | ".join(heads) + " | seeds | paper |")
+        lines.append("|---" * (len(heads) + 3) + "|")
         for agent in ("ppo", "sac"):
             for method in ORDER:
                 cells = [entries.get((family, r, agent, method)) for r in columns]
@@ -90,7 +107,7 @@ def table(paths: list[str], families: str, regimes: str) -> str:
                     continue
                 name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"
                 scale = 100.0 if family.startswith("metaworld") else 1.0  # success rates in %, as the paper
-                shown = [f"{scale * c.mean:.1f} ± {scale * c.std:.1f}" if c else "" for c in cells]
+                shown = [x for c in cells for x in _cells(c, scale, gapped)]
                 seeds = max(c.n for c in cells if c)
                 ref = " / ".join(f"{v:.1f}" for v in paper) if paper else "—"
                 lines.append(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")

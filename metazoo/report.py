@@ -3,7 +3,10 @@
 Tables (Markdown and CSV): per family and test regime, the mean +- std over seeds of each run's regime
 score (mean return, or success rate), one row per method and agent; in each column the best row of an
 agent's group (PPO-based, SAC-based, as in the paper's Table 1) is bold where Welch's t-test against
-every other row of the group gives p < alpha (0.01). Per-test-environment tables the same way;
+every other row of the group gives p < alpha (0.01). Where a column has a plain (``none``) and an
+``oracle`` row of the same agent, each row also gets its gap closed, (method - plain) / (oracle - plain)
+in %, and its Welch p against plain (the CSV carries both wherever they are defined). Per-test-environment
+tables the same way;
 optional IQM over seeds x environments with percentile-bootstrap intervals (resampling seeds).
 
 Figures (PNG): learning curves (mean +- std over seeds per regime, x = env transitions with the
@@ -29,6 +32,8 @@ from metazoo.errors import ConfigError
 from metazoo.rundir import RESULTS, RunDir, read_json
 
 PLAIN_METHOD = "none"
+#: The reference row whose distance to plain is the gap a method can close (``metazoo_oracle``).
+ORACLE_METHOD = "oracle"
 TRAIN = "train"
 
 
@@ -100,6 +105,8 @@ class Entry:
     seeds: list[int] = field(default_factory=list)
     bold: bool = False
     p: float = math.nan
+    gap: float = math.nan
+    p_plain: float = math.nan
 
     @property
     def n(self) -> int:
@@ -170,6 +177,32 @@ def mark_best(entries: Sequence[Entry], alpha: float = 0.01) -> None:
             best.bold = all(p < alpha for p in ps)  # NaN compares False: no bold without a test
 
 
+def gap_closed(value: float, plain: float, oracle: float) -> float:
+    """``(value - plain) / (oracle - plain)`` in %: 0 is plain PPO / SAC, 100 the oracle; NaN if they tie."""
+    span = oracle - plain
+    return 100.0 * (value - plain) / span if span != 0 else math.nan
+
+
+def mark_gap_closed(entries: Sequence[Entry]) -> None:
+    """Set each row's Welch p against the plain row and, where an oracle row exists, its gap closed.
+
+    Rows are compared within their column, agent and preset: plain SAC is the baseline of the SAC
+    rows only. Without a plain row both stay NaN; without an oracle row only ``p_plain`` is set.
+    """
+    groups: dict[tuple, dict[str, Entry]] = {}
+    for e in entries:
+        groups.setdefault((e.column, e.agent, e.preset), {})[e.method] = e
+    for group in groups.values():
+        plain, oracle = group.get(PLAIN_METHOD), group.get(ORACLE_METHOD)
+        if plain is None:
+            continue
+        for e in group.values():
+            if e is not plain:
+                e.p_plain = welch_p(e.values, plain.values)
+            if oracle is not None:
+                e.gap = gap_closed(e.mean, plain.mean, oracle.mean)
+
+
 def _rows(entries: Sequence[Entry]) -> list[tuple[str, str, str]]:
     """Rows grouped by agent; the plain baseline first in each group, then the methods by name."""
     rows = {(e.agent, e.method, e.preset) for e in entries}
@@ -191,8 +224,19 @@ def _cell_text(e: Entry, common_n: int | None, spread: str) -> str:
     return f"**{text}**" if e.bold else text
 
 
+def _gap_cells(e: Entry | None) -> list[str]:
+    """The gap-closed and p-against-plain cells of one row (blank where undefined)."""
+    if e is None:
+        return ["", ""]
+    return ["" if math.isnan(e.gap) else f"{e.gap:.0f}%", "" if math.isnan(e.p_plain) else f"{e.p_plain:.2g}"]
+
+
 def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
-    """Rows = method (agent), columns = family / regime (/ env); mean ± std (or sem) over seeds."""
+    """Rows = method (agent), columns = family / regime (/ env); mean ± std (or sem) over seeds.
+
+    A column with a plain and an oracle row (``mark_gap_closed``) is followed by its gap closed and
+    each row's Welch p against plain.
+    """
     if not entries:
         return "(no results)\n"
     rows, cols = _rows(entries), _columns(entries)
@@ -200,26 +244,36 @@ def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
     ns = {e.n for e in entries}
     common_n = ns.pop() if len(ns) == 1 else None
     index = {(e.column, (e.agent, e.method, e.preset)): e for e in entries}
-    head = ["method"] + [" ".join(x for x in c if x) for c in cols]
+    gapped = {e.column for e in entries if not math.isnan(e.gap)}
+    head = ["method"]
+    for c in cols:
+        name = " ".join(x for x in c if x)
+        head += [name, f"{name} gap closed", f"{name} p vs plain"] if c in gapped else [name]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
-        name = label(row[0], row[1], row[2] if len(presets) > 1 else None)
-        cells = [_cell_text(index[(c, row)], common_n, spread) if (c, row) in index else "" for c in cols]
-        lines.append("| " + " | ".join([name, *cells]) + " |")
+        cells = [label(row[0], row[1], row[2] if len(presets) > 1 else None)]
+        for c in cols:
+            e = index.get((c, row))
+            cells.append(_cell_text(e, common_n, spread) if e else "")
+            cells += _gap_cells(e) if c in gapped else []
+        lines.append("| " + " | ".join(cells) + " |")
     seeds = f"{common_n} seed{'s' if common_n != 1 else ''}" if common_n else "n seeds"
     what = "standard error" if spread == "sem" else "std"
-    return "\n".join(lines) + f"\n\nMean ± {what} over {seeds}; bold: best of its agent group, Welch p < alpha.\n"
+    note = "; gap closed: (method - plain) / (oracle - plain), same agent" if gapped else ""
+    return "\n".join(lines) + (f"\n\nMean ± {what} over {seeds}; bold: best of its agent group, Welch p < alpha"
+                               f"{note}.\n")
 
 
 def write_csv(entries: Sequence[Entry], path: Path) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["family", "regime", "env", "method", "agent", "preset", "label", "metric", "n", "mean", "std",
-                    "sem", "bold", "p_vs_best", "seeds", "values"])
+                    "sem", "bold", "p_vs_best", "gap_closed", "p_vs_plain", "seeds", "values"])
         for e in entries:
             w.writerow([e.family, e.regime, e.env or "", e.method, e.agent, e.preset, label(e.agent, e.method),
                         e.metric, e.n, f"{e.mean:.6g}", f"{e.std:.6g}", f"{e.sem:.6g}", int(e.bold),
-                        "" if math.isnan(e.p) else f"{e.p:.4g}", ";".join(map(str, e.seeds)),
+                        *("" if math.isnan(x) else f"{x:.4g}" for x in (e.p, e.gap, e.p_plain)),
+                        ";".join(map(str, e.seeds)),
                         ";".join(f"{v:.6g}" for v in e.values)])
 
 
@@ -450,10 +504,12 @@ def write_report(paths: Iterable[str | Path], out: str | Path, *, figures: bool 
     chosen = _test_regimes(runs, regimes)
     main = collect(runs, regimes=chosen)
     mark_best(main, alpha)
+    mark_gap_closed(main)
     write_csv(main, out / "table.csv")
     parts = [f"# Results of {len(runs)} runs\n", "## Test regimes\n", markdown_table(main, spread)]
     envs = collect(runs, per_env=True)
     mark_best(envs, alpha)
+    mark_gap_closed(envs)
     write_csv(envs, out / "envs.csv")
     for family in sorted({r.family for r in runs}):
         mine = [e for e in envs if e.family == family]
@@ -523,5 +579,5 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_report)
 
 
-__all__ = ["Entry", "Run", "add_parser", "collect", "iqm_with_ci", "load_runs", "mark_best", "markdown_table",
-           "pca_project", "write_report"]
+__all__ = ["Entry", "Run", "add_parser", "collect", "gap_closed", "iqm_with_ci", "load_runs", "mark_best",
+           "mark_gap_closed", "markdown_table", "pca_project", "write_report"]
