@@ -58,7 +58,7 @@ def numeric_params(task: Task) -> dict[str, float]:
     """``task``'s parameters as floats, or a one-line refusal naming the first one that is not a number."""
     out: dict[str, float] = {}
     for key, value in task.params:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not isinstance(value, int | float):
             raise IncompatibleError(
                 f"method 'oracle' needs numeric task parameters, but family {task.family!r} has "
                 f"{key}={value!r}; the oracle runs only on families whose tasks are numbers (its goals are hidden "
