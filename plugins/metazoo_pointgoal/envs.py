@@ -21,9 +21,14 @@ def goal_of(task: Task) -> np.ndarray:
     return np.array([float(values["goal_x"]), float(values["goal_y"])])
 
 
+#: Distances this close above the radius count as on it: positions are sums of 0.1-steps, so a point
+#: 0.8 from the origin may be 0.7999999999999999, and an exact boundary hit should not depend on rounding.
+ROUNDING = 1e-9
+
+
 def sparse_reward(distance: float, goal_radius: float) -> float:
-    """PEARL's sparse reward: ``1 - distance`` within ``goal_radius`` of the goal, 0 outside."""
-    return 1.0 - distance if distance <= goal_radius else 0.0
+    """PEARL's sparse reward: ``1 - distance`` within ``goal_radius`` of the goal (boundary included), 0 outside."""
+    return 1.0 - distance if distance <= goal_radius + ROUNDING else 0.0
 
 
 class PointGoalEnv(TaskEnv):

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from scipy.optimize import minimize
 
+from metazoo_pointgoal.envs import ROUNDING
 from metazoo_pointgoal.sampler import EXTRAPOLATION_ANGLES, TEST_ANGLES, TRAIN_ANGLES
 
 
@@ -36,7 +37,7 @@ def rewards(path: np.ndarray, goals: np.ndarray, goal_radius: float | None) -> n
     distance = np.linalg.norm(path[None, :, :] - goals[:, None, :], axis=2)
     if goal_radius is None:
         return -distance
-    return np.where(distance <= goal_radius, 1.0 - distance, 0.0)
+    return np.where(distance <= goal_radius + ROUNDING, 1.0 - distance, 0.0)
 
 
 def oracle_path(goal: np.ndarray, horizon: int, max_speed: float) -> np.ndarray:
