@@ -61,8 +61,7 @@ def numeric_params(task: Task) -> dict[str, float]:
         if not isinstance(value, int | float):
             raise IncompatibleError(
                 f"method 'oracle' needs numeric task parameters, but family {task.family!r} has "
-                f"{key}={value!r}; the oracle runs only on families whose tasks are numbers (its goals are hidden "
-                "otherwise)")
+                f"{key}={value!r}; run the oracle on a family whose tasks are numbers (e.g. pendulum, point-goal)")
         out[key] = float(value)
     return out
 
