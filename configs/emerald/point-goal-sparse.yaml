@@ -15,5 +15,6 @@ presets:
   paper:
     method: {offline_steps: 50000, epochs: 3000}
   cpu:
-    # As on Pendulum's cpu preset: 30 epochs over 5k transitions with a 10x learning rate.
-    method: {offline_steps: 5000, epochs: 30, learning_rate: 0.001}
+    # Pendulum's cpu preset has ~590 ARM updates (30 epochs over 5k transitions) at a 10x learning rate; here the
+    # same number of updates over 3k transitions (50 epochs) leaves 7k of the family's 10k steps to the policy.
+    method: {offline_steps: 3000, epochs: 50, learning_rate: 0.001}
