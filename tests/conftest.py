@@ -8,8 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[1]
+
+# The small networks of the tests run fastest on one thread, as metazoo's runs do (experiment.torch_threads).
+torch.set_num_threads(1)
 
 
 def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300,
