@@ -18,7 +18,6 @@ share ``--out`` split one grid between them. Executors: ``local`` (threads drivi
 from __future__ import annotations
 
 import argparse
-import fcntl
 import hashlib
 import json
 import os
@@ -33,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from metazoo.errors import ConfigError, MetazooError
-from metazoo.rundir import RESULTS, read_json, write_json
+from metazoo.rundir import RESULTS, lock_file, read_json, write_json
 
 STATE_DIR = ".bench"
 MANIFEST = "bench.json"
@@ -209,13 +208,7 @@ def _claim(out: Path, cell: Cell) -> int | None:
     """An open fd holding the cell's exclusive lock, or None if another worker holds it."""
     locks = out / STATE_DIR / "locks"
     locks.mkdir(parents=True, exist_ok=True)
-    fd = os.open(locks / f"{cell.name}.lock", os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        return None
-    return fd
+    return lock_file(locks / f"{cell.name}.lock")
 
 
 def _train(cell: Cell, settings: GridSettings, state: str, lock_fd: int) -> int:
@@ -370,6 +363,20 @@ def run_grid(cells: Sequence[Cell], settings: GridSettings, *, executor: str = "
     raise ConfigError(f"unknown executor {executor!r}; valid executors: local, ray")
 
 
+def validate_cells(cells: Sequence[Cell], settings: GridSettings) -> None:
+    """Resolve every cell's config and check its budget, so that a bad one stops the grid before anything is written."""
+    from metazoo.experiment import resolve
+    from metazoo.train import check_budget
+
+    for cell in cells:
+        try:
+            check_budget(resolve(method=cell.method, agent=cell.agent, family=cell.family, preset=cell.preset,
+                                 seed=cell.seed, config_file=settings.config_file,
+                                 overrides=overrides_for(cell.method, settings.overrides)))
+        except MetazooError as exc:
+            raise type(exc)(f"cell {cell.name}: {exc}") from None
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     cells, skipped = expand_grid(_names(args.methods), _names(args.agents), _names(args.families), seeds,
@@ -382,6 +389,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     config = str(Path(args.config).resolve()) if args.config else None
     settings = GridSettings(out=str(Path(args.out).resolve()), overrides=tuple(args.overrides), config_file=config,
                             retries=args.retries)
+    validate_cells(cells, settings)
     if args.dry_run:
         for c in cells:
             print(f"{cell_state(cell_dir(args.out, c)):8s} {cell_dir(args.out, c)}")

@@ -9,12 +9,31 @@ import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from metazoo import plugins
 from metazoo.config import SECTIONS, to_yaml
 from metazoo.errors import MetazooError
 from metazoo.experiment import Experiment, resolve
 from metazoo.progress import Progress
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every other metazoo error."""
+
+    def error(self, message: str) -> NoReturn:
+        raise MetazooError(f"{message}; see `{self.prog} --help`")
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
 
 
 def _experiment_args(parser: argparse.ArgumentParser) -> None:
@@ -39,13 +58,19 @@ def default_run_dir(exp: Experiment) -> Path:
     return Path("runs") / f"{s.method}-{s.agent}-{s.family}-{s.preset}-s{s.seed}-{stamp}"
 
 
+#: Options of ``metazoo train`` that a resumed run takes from its own folder, so ``--resume`` refuses them.
+RESUME_FORBIDS = {"method": "--method", "agent": "--agent", "family": "--family", "preset": "--preset",
+                  "seed": "--seed", "config": "--config", "overrides": "--set", "run_dir": "--run-dir"}
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from metazoo.train import Trainer
 
     progress = Progress(enabled=not args.quiet)
     if args.resume:
-        if args.method or args.agent or args.family or args.config or args.overrides or args.preset:
-            raise MetazooError("--resume continues a run with its saved config; drop the other options")
+        extra = [flag for name, flag in RESUME_FORBIDS.items() if getattr(args, name) not in (None, [])]
+        if extra:
+            raise MetazooError(f"--resume continues a run with its saved config and folder; drop {', '.join(extra)}")
         trainer = Trainer.resume(args.resume, progress)
     else:
         exp = _resolve(args)
@@ -132,7 +157,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="metazoo", description="Meta-RL methods, agents and task families.")
+    parser = Parser(prog="metazoo", description="Meta-RL methods, agents and task families.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train a method on a task family and evaluate it on unseen tasks")
@@ -144,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="evaluate a saved run again")
     ev.add_argument("run_dir", help="a run directory written by metazoo train")
-    ev.add_argument("--episodes", type=int, help="episodes per test environment (default: the run's)")
+    ev.add_argument("--episodes", type=positive_int, help="episodes per test environment (default: the run's)")
     ev.add_argument("--quiet", action="store_true", help="no progress lines")
     ev.set_defaults(func=cmd_evaluate)
 

@@ -15,14 +15,38 @@ Layers, lowest first: the models' defaults; ``families/<family>.yaml``; ``<metho
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable, Mapping
+import difflib
+import re
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PositiveInt, ValidationError
 
 from metazoo.errors import ConfigError
+
+#: The largest seed numpy and SB3 accept (``np.random.seed`` takes 32-bit unsigned integers).
+MAX_SEED = 2**32 - 1
+
+#: Hidden layer sizes of a network: at least one layer, each a positive number of units.
+LayerSizes = Annotated[list[PositiveInt], Field(min_length=1)]
+
+
+def _entropy_coefficient(value: float | str) -> float | str:
+    """SB3's ``ent_coef``: a non-negative float, ``"auto"``, or ``"auto_<initial value>"``."""
+    if isinstance(value, str):
+        if not re.fullmatch(r"auto(_\d+(\.\d*)?([eE][-+]?\d+)?)?", value):
+            raise ValueError(f"{value!r} is neither a number nor 'auto' / 'auto_<initial value>' (e.g. auto_0.1)")
+        if value.startswith("auto_") and float(value[5:]) <= 0:
+            raise ValueError(f"{value!r}: the initial value after 'auto_' must be positive")
+    elif value < 0:
+        raise ValueError("must be a non-negative number, 'auto' or 'auto_<initial value>'")
+    return value
+
+
+#: An entropy coefficient as SB3 understands it; validated here, so that SB3 never sees a bad one.
+EntropyCoefficient = Annotated[float | str, AfterValidator(_entropy_coefficient)]
 
 
 class ComponentConfig(BaseModel):
@@ -38,7 +62,8 @@ class ExperimentSettings(ComponentConfig):
     agent: str = Field("sac", description="Agent plugin name: ppo or sac.")
     family: str = Field("pendulum", description="Task family name (see `metazoo list`).")
     preset: str = Field("cpu", description="Named budget preset: 'paper' or 'cpu'.")
-    seed: int = Field(0, ge=0, description="Seed of every random number generator in the run.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of every random number generator in the run "
+                      "(0 to 2**32-1).")
     total_steps: int = Field(
         20_000, gt=0, description="Total env transitions, offline pretraining included (paper App. M)."
     )
@@ -68,8 +93,10 @@ def read_yaml(path: Path) -> dict[str, Any]:
         text = path.read_text()
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist; check the path") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {path} is not UTF-8 text (byte {exc.start}); save it as UTF-8") from None
     except OSError as exc:
-        raise ConfigError(f"cannot read config file {path}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read config file {path}: {exc.strerror}; check the path") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -125,19 +152,61 @@ def apply_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[s
     return out
 
 
-def format_validation_error(section: str, error: ValidationError) -> str:
-    """``agent.learning_rate: Input should be greater than 0`` (first error, plus a count)."""
+def format_validation_error(section: str, error: ValidationError, model: type[BaseModel] | None = None,
+                            sources: Sequence[str | Path] = ()) -> str:
+    """``agent.learning_rate: Input should be greater than 0`` (first error, plus a count).
+
+    An unknown key is located in the YAML ``sources`` it came from (file and line) and, given the
+    ``model``, answered with the closest valid key.
+    """
     errors = error.errors()
     first = errors[0]
     loc = ".".join(str(p) for p in (section, *first["loc"]))
-    msg = first["msg"]
+    msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
-        msg = "unknown key; see `metazoo config show` for the valid keys"
+        key = str(first["loc"][-1])
+        where = locate_key(section, key, sources)
+        close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.6) if model else []
+        msg = "unknown key" + (f" in {where}" if where else "") + (
+            f"; did you mean {close[0]!r}?" if close else "; see `metazoo config show --fields` for the valid keys")
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
     return f"{loc}: {msg}{more}"
 
 
-def validate_section(section: str, model: type[BaseModel], data: Any) -> BaseModel:
+def locate_key(section: str, key: str, sources: Sequence[str | Path]) -> str | None:
+    """``"FILE line N"`` of the last YAML file among ``sources`` that sets ``key`` in ``section``.
+
+    The last one wins because later files override earlier ones. A key counts wherever the layering
+    reads it: ``section.key``, ``presets.<p>.section.key`` and, for the agent section, ``agents.<a>.key``.
+    """
+    found = None
+    for source in sources:
+        try:
+            root = yaml.compose(Path(source).read_text())
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            continue
+        line = _key_line(root, key, section, ())
+        if line is not None:
+            found = f"{source} line {line}"
+    return found
+
+
+def _key_line(node: Any, key: str, section: str, path: tuple[str, ...]) -> int | None:
+    if not isinstance(node, yaml.MappingNode):
+        return None
+    for key_node, value in node.value:
+        name = str(key_node.value)
+        if name == key and (section in path or (section == "agent" and "agents" in path)):
+            return key_node.start_mark.line + 1
+        line = _key_line(value, key, section, (*path, name))
+        if line is not None:
+            return line
+    return None
+
+
+def validate_section(section: str, model: type[BaseModel], data: Any,
+                     sources: Sequence[str | Path] = ()) -> BaseModel:
+    """``data`` validated by ``model``, or a one-line ConfigError locating the first problem."""
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
@@ -145,7 +214,7 @@ def validate_section(section: str, model: type[BaseModel], data: Any) -> BaseMod
     try:
         return model.model_validate(dict(data))
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(section, exc)) from None
+        raise ConfigError(format_validation_error(section, exc, model, sources)) from None
 
 
 def check_sections(data: Mapping[str, Any], source: str) -> None:

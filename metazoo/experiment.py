@@ -134,16 +134,17 @@ def resolve(
     defaults, sources = defaults_layers(head.method, head.agent, head.family, head.preset)
     data = deep_merge(defaults, {k: v for k, v in user.items() if k in SECTIONS})
     data["experiment"] = deep_merge(data.get("experiment") or {}, chosen)
-    settings = validate_section("experiment", ExperimentSettings, data.get("experiment"))
+    files = sources + ([str(config_file)] if config_file else [])
+    settings = validate_section("experiment", ExperimentSettings, data.get("experiment"), files)
     return Experiment(
         settings=settings,  # type: ignore[arg-type]
         method_cls=method_cls,
         agent_cls=agent_cls,
         family_cls=family_cls,
-        method=validate_section("method", method_cls.config_model, data.get("method")),  # type: ignore[arg-type]
-        agent=validate_section("agent", agent_cls.config_model, data.get("agent")),  # type: ignore[arg-type]
-        family=validate_section("family", family_cls.config_model, data.get("family")),  # type: ignore[arg-type]
-        sources=sources + ([str(config_file)] if config_file else []),
+        method=validate_section("method", method_cls.config_model, data.get("method"), files),  # type: ignore[arg-type]
+        agent=validate_section("agent", agent_cls.config_model, data.get("agent"), files),  # type: ignore[arg-type]
+        family=validate_section("family", family_cls.config_model, data.get("family"), files),  # type: ignore[arg-type]
+        sources=files,
     )
 
 

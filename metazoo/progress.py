@@ -52,6 +52,10 @@ class Progress:
             self._print(label, figures, force=True)
             del self.bars[label]
 
+    def warn(self, text: str) -> None:
+        """A line the user must see, printed even when progress is off (``--quiet``)."""
+        print(text, file=self.stream, flush=True)
+
     def message(self, text: str) -> None:
         if self.enabled:
             print(text, file=self.stream, flush=True)

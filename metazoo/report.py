@@ -21,9 +21,10 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, Field, ValidationError
 
 from metazoo.errors import ConfigError
 from metazoo.rundir import RESULTS, RunDir, read_json
@@ -70,8 +71,45 @@ def find_runs(paths: Iterable[str | Path]) -> list[Path]:
     return list(found)
 
 
+class _Score(BaseModel):
+    """The figures of one regime or one test environment that the tables read."""
+
+    mean: float
+    std: float = 0.0
+    success: float | None = None
+
+
+class _RegimeShape(_Score):
+    envs: dict[str, _Score]
+
+
+class _ResultsShape(BaseModel):
+    """What ``metazoo report`` reads of a ``results.json`` (other keys are allowed and ignored)."""
+
+    method: str
+    agent: str
+    family: str
+    preset: str
+    seed: int
+    metric: Literal["return", "success"] = "return"
+    env_steps: dict[str, int]
+    regimes: dict[str, _RegimeShape] = Field(min_length=1)
+
+
 def load_runs(paths: Iterable[str | Path]) -> list[Run]:
-    return [Run(p, read_json(p / RESULTS)) for p in find_runs(paths)]
+    """Every finished run under ``paths``; a ``results.json`` of the wrong shape is a one-line error naming it."""
+    runs = []
+    for p in find_runs(paths):
+        data = read_json(p / RESULTS)
+        try:
+            _ResultsShape.model_validate(data)
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(map(str, first["loc"])) or "the top level"
+            raise ConfigError(f"{p / RESULTS} is not a metazoo results file ({where}: {first['msg']}); leave that "
+                              "run out, or move the file away") from None
+        runs.append(Run(p, data))
+    return runs
 
 
 def label(agent: str, method: str, preset: str | None = None) -> str:

@@ -10,6 +10,7 @@ import io
 import math
 import random
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,19 @@ from metazoo.experiment import Experiment, resolve, task_set_hashes
 from metazoo.interfaces import Agent, AgentInfo, Method, PretrainContext, TaskSampler, TaskSets
 from metazoo.plugins import plugin_infos, registry
 from metazoo.progress import Progress
-from metazoo.rundir import RunDir, command_line, disk_error, git_commit, guard_disk, versions, write_atomic, write_json
+from metazoo.rundir import (
+    STATE,
+    RunDir,
+    command_line,
+    damaged_file,
+    disk_error,
+    git_commit,
+    guard_disk,
+    read_json,
+    versions,
+    write_atomic,
+    write_json,
+)
 
 METHOD_STATE = "method.pt"
 #: Off-policy agents update every step; their weights are scanned for NaN at most this often
@@ -138,17 +151,28 @@ class Trainer:
     def start(cls, exp: Experiment, path: str | Path, progress: Progress | None = None,
               sets: TaskSets | None = None) -> Trainer:
         """A new run in ``path`` (created only now, after every check passed), on ``sets`` if given."""
+        check_budget(exp)
         if sets is None:
             sets = exp.family_cls(exp.family, seed=exp.settings.seed).task_sets()
         run = RunDir.create(path, to_yaml(exp.to_dict()), provenance(exp, sets))
-        return cls(exp, run, progress, sets)
+        run.lock()
+        return cls._locked(run, lambda: cls(exp, run, progress, sets))
 
     @classmethod
     def resume(cls, path: str | Path, progress: Progress | None = None) -> Trainer:
         """The run in ``path``, continued from its latest checkpoint (or from scratch if it has none)."""
         run = RunDir.open(path)
-        exp = resolve(config_file=run.config_path)
-        return cls(exp, run, progress)
+        run.lock()
+        return cls._locked(run, lambda: cls(resolve(config_file=run.config_path), run, progress))
+
+    @staticmethod
+    def _locked(run: RunDir, build: Callable[[], Trainer]) -> Trainer:
+        """``build()``, the trainer of the locked ``run``; the lock is given back if it fails."""
+        try:
+            return build()
+        except BaseException:
+            run.unlock()
+            raise
 
     def _build_agent(self) -> Agent:
         s = self.exp.settings
@@ -163,30 +187,59 @@ class Trainer:
         )
 
     def load_latest(self) -> tuple[Path, dict[str, Any]] | None:
-        """Load the latest checkpoint, if any, without touching the run's files; its folder and state."""
-        latest = self.run_dir.latest_checkpoint()
-        if latest is None:
-            return None
-        path, state = latest
+        """Load the newest readable sealed checkpoint, if any, without touching the run's files.
+
+        A damaged latest checkpoint (a truncated or altered file, one that does not load) gives way to
+        the sealed one before it, with a one-line notice; when none is readable, a RunDirError names
+        the damaged file.
+        """
+        candidates = self.run_dir.sealed_checkpoints()
+        if not candidates:
+            return self.run_dir.latest_checkpoint()  # None, or the error for a LATEST naming nothing
+        problems: list[str] = []
+        for path in candidates:
+            problem = self._load_checkpoint(path)
+            if problem is None:
+                if problems:
+                    self.progress.warn(f"metazoo: warning: {problems[0]}; continuing from the previous "
+                                       f"checkpoint {path.name} ({self.checkpointed_steps} policy steps)")
+                return path, read_json(path / STATE)
+            problems.append(problem)
+        raise RunDirError(f"{problems[0]}, and no earlier checkpoint is readable; the run cannot continue "
+                          "(start it again in a new --run-dir)")
+
+    def _load_checkpoint(self, path: Path) -> str | None:
+        """Load the checkpoint in ``path``; None on success, else what is wrong with it (one phrase)."""
+        try:
+            state = read_json(path / STATE)
+        except RunDirError:
+            return f"checkpoint file {path / STATE} is damaged"
+        damaged = damaged_file(path, state)
+        if damaged is not None:
+            return f"checkpoint file {damaged} is missing, truncated or altered"
         try:
             method_state = torch.load(path / METHOD_STATE, map_location="cpu", weights_only=False)
         except Exception as exc:
-            raise RunDirError(f"checkpoint {path} cannot be read ({type(exc).__name__}); the run is corrupt") from None
+            return f"checkpoint file {path / METHOD_STATE} cannot be read ({type(exc).__name__})"
         self.method.load_state_dict(method_state)
         self.offline_steps = int(state["offline_steps"])
         self.agent = self._build_agent()
         if state.get("agent_saved"):
-            self.agent.load(str(path))
+            try:
+                self.agent.load(str(path))
+            except Exception as exc:
+                return f"the agent files of checkpoint {path} cannot be read ({type(exc).__name__})"
         self.checkpointed_steps = int(state["policy_steps"])
-        return latest
+        return None
 
     def _restore(self) -> bool:
-        """Continue from the latest checkpoint: load it and cut the run's files back to it."""
+        """Continue from the latest readable checkpoint: load it and cut the run's files back to it."""
         latest = self.load_latest()
         if latest is None:
             self.run_dir.truncate_metrics(0)  # lines of a pretraining that was killed
             return False
         path, state = latest
+        self.run_dir.make_latest(path)  # a damaged newer checkpoint goes
         self.run_dir.truncate_metrics(int(state["metrics_lines"]))
         self.run_dir.remove_stale_checkpoints()  # folders of writes a kill interrupted
         self.run_dir.log({"phase": "resume", "policy_steps": self.checkpointed_steps, "checkpoint": path.name})
@@ -286,12 +339,14 @@ class Trainer:
         """Train (or continue) the run to its full budget, evaluate it and write ``results.json``.
 
         A NaN or infinite loss or weight stops it with TrainingDivergedError (exit code 3), whose
-        message names the checkpoint that is kept.
+        message names the checkpoint that is kept. The run directory's lock is given back at the end.
         """
         try:
             return self._run()
         except TrainingDivergedError as exc:
             raise TrainingDivergedError(f"{exc}; {self.kept_checkpoint()}") from None
+        finally:
+            self.run_dir.unlock()
 
     def _learn(self, steps: int) -> None:
         try:
@@ -342,6 +397,25 @@ class Trainer:
         }
 
 
+def check_budget(exp: Experiment) -> None:
+    """Refuse, before anything runs or is written, a budget that leaves the agent nothing to learn from.
+
+    The offline phase of a method is its config's ``offline_steps`` (the convention of every built-in
+    method); the policy budget is what remains of ``experiment.total_steps``.
+    """
+    s = exp.settings
+    offline = int(getattr(exp.method, "offline_steps", 0) or 0)
+    policy = s.total_steps - offline
+    if policy <= 0:
+        raise ConfigError(f"experiment.total_steps={s.total_steps} leaves no policy steps after "
+                          f"method.offline_steps={offline} offline transitions; raise experiment.total_steps "
+                          "or lower method.offline_steps")
+    batch = getattr(exp.agent, "batch_size", None)
+    if isinstance(batch, int) and batch > policy:
+        raise ConfigError(f"agent.batch_size={batch} is larger than the {policy} policy steps of the budget; "
+                          "lower agent.batch_size or raise experiment.total_steps")
+
+
 def _all_finite(state: Any) -> bool:
     """Whether every floating-point tensor in a (nested) state dict is finite."""
     if isinstance(state, torch.Tensor):
@@ -356,12 +430,15 @@ def _all_finite(state: Any) -> bool:
 def reevaluate(path: str | Path, episodes: int | None = None, progress: Progress | None = None) -> dict[str, Any]:
     """Evaluate the latest checkpoint of a saved run again; written to ``evaluation.json``."""
     trainer = Trainer.resume(path, progress)
-    if not trainer.load_latest():
-        raise RunDirError(f"{path} has no checkpoint to evaluate; train it first")
-    started = time.monotonic()
-    results = trainer.results(trainer.evaluate(episodes), time.monotonic() - started)
-    write_json(trainer.run_dir.path / "evaluation.json", results)
+    try:
+        if not trainer.load_latest():
+            raise RunDirError(f"{path} has no checkpoint to evaluate; train it first")
+        started = time.monotonic()
+        results = trainer.results(trainer.evaluate(episodes), time.monotonic() - started)
+        write_json(trainer.run_dir.path / "evaluation.json", results)
+    finally:
+        trainer.run_dir.unlock()
     return results
 
 
-__all__ = ["Trainer", "reevaluate", "summary_line"]
+__all__ = ["Trainer", "check_budget", "reevaluate", "summary_line"]

@@ -23,6 +23,7 @@ import csv
 import itertools
 import math
 import multiprocessing
+import shutil
 import sys
 import time
 import warnings
@@ -153,6 +154,10 @@ def score_of(results: dict[str, Any], metric: str) -> float:
 # --- the study ---------------------------------------------------------------------------------------
 
 
+#: Seconds a PostgreSQL connection may take before the storage counts as unreachable.
+CONNECT_TIMEOUT_S = 10
+
+
 def make_storage(url: str, heartbeat: int) -> Any:
     """An Optuna storage for ``url``: an RDB URL (with heartbeats and retries) or ``journal:PATH``."""
 
@@ -163,7 +168,9 @@ def make_storage(url: str, heartbeat: int) -> Any:
     if "://" not in url:
         raise ConfigError(f"--storage {url!r} is neither an RDB URL (sqlite:///study.db, "
                           "postgresql://user:password@host/db) nor a journal file (journal:study.journal)")
-    engine = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {"pool_pre_ping": True}
+    engine = ({"connect_args": {"timeout": 60}} if url.startswith("sqlite") else
+              {"pool_pre_ping": True, "connect_args": {"connect_timeout": CONNECT_TIMEOUT_S}}
+              if url.startswith("postgres") else {"pool_pre_ping": True})
     try:
         return _rdb_storage(url, engine, heartbeat)
     except (ImportError, ModuleNotFoundError) as exc:
@@ -558,8 +565,25 @@ def prepare(spec: TuneSpec) -> TuneSpec:
     for params in cells(study_setup(spec)[0]):
         exp = resolve_cell(spec, params)
         validation_split(exp.family_cls(exp.family, seed=s.seed).task_sets(), spec.validation_fraction)
-    Path(out).mkdir(parents=True, exist_ok=True)
+    _open_out_and_storage(spec)
     return spec
+
+
+def _open_out_and_storage(spec: TuneSpec) -> None:
+    """Create the output folder and open the storage once; on failure a folder made here is removed again."""
+    out = Path(spec.out)
+    created = not out.exists()
+    try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"--out {out}: cannot create it ({exc.strerror or exc}); pass a writable "
+                              "folder") from None
+        make_storage(spec.storage, spec.heartbeat)
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def tune(spec: TuneSpec) -> dict[str, Any]:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from metazoo.config import ComponentConfig
+from metazoo.config import ComponentConfig, EntropyCoefficient, LayerSizes
 
 
 class SB3Config(ComponentConfig):
@@ -15,7 +15,7 @@ class SB3Config(ComponentConfig):
     learning_rate: float = Field(3e-4, gt=0, description="Adam learning rate of actor and critic.")
     gamma: float = Field(0.99, gt=0, le=1, description="Discount factor.")
     n_envs: int = Field(1, gt=0, description="Parallel envs in the training vector env.")
-    net_arch: list[int] = Field([64, 64], description="Hidden layer sizes of actor and critic.")
+    net_arch: LayerSizes = Field([64, 64], description="Hidden layer sizes of actor and critic (positive ints).")
     activation: Literal["tanh", "relu"] = Field("tanh", description="Hidden activation.")
 
 
@@ -33,6 +33,14 @@ class PPOConfig(SB3Config):
     max_grad_norm: float = Field(0.5, gt=0, description="Gradient clipping norm.")
     normalize_advantage: bool = Field(True, description="Normalise advantages per minibatch.")
 
+    @model_validator(mode="after")
+    def _batch_fits_rollout(self) -> PPOConfig:
+        rollout = self.n_steps * self.n_envs
+        if self.batch_size > rollout:
+            raise ValueError(f"batch_size {self.batch_size} is larger than a rollout of n_steps x n_envs = "
+                             f"{rollout} transitions; lower agent.batch_size or raise agent.n_steps")
+        return self
+
 
 class SACConfig(SB3Config):
     """Soft Actor-Critic (Haarnoja et al., 2018), SB3's implementation."""
@@ -44,5 +52,13 @@ class SACConfig(SB3Config):
     tau: float = Field(0.005, gt=0, le=1, description="Target network Polyak coefficient.")
     train_freq: int = Field(1, gt=0, description="Env steps between updates.")
     gradient_steps: int = Field(1, description="Gradient steps per update (-1: as many as env steps).")
-    ent_coef: str | float = Field("auto", description="Entropy temperature, or 'auto' to learn it.")
+    ent_coef: EntropyCoefficient = Field("auto", description="Entropy temperature: a number, 'auto' to learn "
+                                         "it, or 'auto_<initial value>'.")
     save_replay_buffer: bool = Field(True, description="Checkpoint the replay buffer (needed to resume exactly).")
+
+    @model_validator(mode="after")
+    def _batch_fits_buffer(self) -> SACConfig:
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"batch_size {self.batch_size} is larger than the replay buffer ({self.buffer_size} "
+                             "transitions); lower agent.batch_size or raise agent.buffer_size")
+        return self
