@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
 from metazoo import plugins
 from metazoo.config import SECTIONS, to_yaml
@@ -120,7 +121,7 @@ def _doc(obj: object) -> str:
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     for name, info in sorted(plugins.plugin_infos().items()):
-        status = f"FAILED: {info.error}" if info.error else "ok"
+        status = f"FAILED: {info.error}" if info.error else ("; ".join(info.problems) or "ok")
         print(f"{name:16s} {info.version:10s} {info.module:32s} {status}")
     return 0
 
@@ -189,8 +190,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Warnings about plugins, printed as one line each (without Python's source-line echo).
+PLUGIN_WARNINGS = (plugins.PluginImportWarning, plugins.PluginHookWarning, plugins.PluginRegistrationWarning)
+
+
+def _show_warning(default: Callable[..., None], message: Warning | str, category: type[Warning], filename: str,
+                  lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
+    if issubclass(category, PLUGIN_WARNINGS):
+        print(f"warning: {message}", file=file or sys.stderr)
+    else:
+        default(message, category, filename, lineno, file, line)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module="stable_baselines3")
+    shown = warnings.showwarning
+    warnings.showwarning = functools.partial(_show_warning, shown)
+    try:
+        return _main(argv)
+    finally:
+        warnings.showwarning = shown
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

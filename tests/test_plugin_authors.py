@@ -1,0 +1,138 @@
+"""A plugin author's mistakes, through the command line: each is one clear line, and metazoo keeps working."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from metazoo import hookimpl, plugins
+from metazoo.testing import FakeTaskSampler, make_plugin
+
+PLUGIN_SOURCE = '''
+from metazoo import Method, hookimpl
+
+
+class Authored(Method):
+    """A method an author is writing."""
+
+    name = "authored"
+
+    def wrap_env(self, venv, *, training):
+        return venv
+
+
+@hookimpl
+def register_method(register):  # misspelled: the hook is register_methods
+    register(Authored)
+
+
+@hookimpl
+def register_methods(register):
+    register(Authored)
+'''
+
+
+def _installed(root: Path, module: str, source: str, entry: str) -> Path:
+    """A distribution on ``root`` whose ``metazoo`` entry point ``entry`` is ``module``, as pip would leave it."""
+    (root / f"{module}.py").write_text(source)
+    info = root / f"{module}-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[metazoo]\n{entry} = {module}\n")
+    return root
+
+
+@pytest.fixture()
+def installed_plugin(tmp_path, monkeypatch):
+    """The ``authored_mz`` plugin, pip-installed (on sys.path with its entry point)."""
+    monkeypatch.syspath_prepend(str(_installed(tmp_path, "authored_mz", PLUGIN_SOURCE, "authored")))
+    importlib.invalidate_caches()
+    monkeypatch.delenv("METAZOO_DISABLE_PLUGINS", raising=False)
+    plugins.reset()
+    yield importlib.import_module("authored_mz")
+    sys.modules.pop("authored_mz", None)
+    plugins.reset()
+
+
+def test_a_misspelled_hook_is_a_warning_naming_plugin_hook_and_the_closest_hook(installed_plugin, metazoo_cli):
+    code, out, err = metazoo_cli("list")
+    assert code == 0 and "authored" in out and "emerald" in out
+    assert ("warning: metazoo plugin 'authored': implements 'register_method', which is not a metazoo hook; "
+            "did you mean 'register_methods'?") in err
+    code, out, _ = metazoo_cli("plugins")
+    assert code == 0 and "implements 'register_method'" in out and "classic" in out
+
+
+def test_a_name_registered_twice_keeps_the_first_and_the_cli_works(metazoo_plugin, metazoo_cli):
+    from metazoo_plain.method import Plain
+
+    class Impostor(Plain):
+        """Not the plain method."""
+
+        name = "none"
+
+    first = types.SimpleNamespace(register_methods=hookimpl(lambda register: register(Impostor)))
+    metazoo_plugin(first, name="impostor")
+    metazoo_plugin(make_plugin(methods=[Impostor]), name="second-impostor")
+    plugins.reset()  # the registry is built again inside the command, which prints the warning
+    code, out, err = metazoo_cli("plugins")
+    assert code == 0 and "classic" in out
+    assert ("metazoo plugin 'second-impostor': registers method 'none', which plugin 'impostor' registered first; "
+            "the first is kept") in err
+    assert "registers method 'none', which plugin 'impostor' registered first" in out
+    assert plugins.registry().entry("method", "none").plugin == "impostor"
+
+
+def test_an_installed_plugin_registering_a_taken_name_warns_in_one_line_in_the_real_command(tmp_path):
+    source = PLUGIN_SOURCE.replace('name = "authored"', 'name = "emerald"')
+    path = os.pathsep.join([str(_installed(tmp_path, "taken_mz", source, "taken")), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path}
+    env.pop("METAZOO_DISABLE_PLUGINS", None)
+    out = subprocess.run([sys.executable, "-m", "metazoo.cli", "plugins"], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 2 and "Traceback" not in out.stderr, out.stderr
+    assert "did you mean 'register_methods'?" in lines[0]
+    assert "registers method 'emerald', which plugin 'emerald' registered first; the first is kept" in lines[1]
+    assert "taken" in out.stdout and "emerald" in out.stdout
+
+
+def test_a_typo_in_a_plugin_yaml_names_the_file_the_line_and_the_closest_key(tmp_path, metazoo_plugin, metazoo_cli):
+    from metazoo_emerald.method import Emerald
+
+    class Mine(Emerald):
+        name = "mine"
+
+    root = tmp_path / "configs"
+    (root / "mine").mkdir(parents=True)
+    yaml_file = root / "mine" / "fake.yaml"
+    yaml_file.write_text("method:\n  latent_dim: 4\npresets:\n  cpu:\n    method: {histroy_length: 5}\n")
+    obj = make_plugin(methods=[Mine], task_samplers=[FakeTaskSampler])
+    obj.register_config_roots = hookimpl(lambda register: register(root))
+    metazoo_plugin(obj, name="mine")
+    code, _, err = metazoo_cli("config", "show", "--method", "mine", "--agent", "ppo", "--family", "fake")
+    assert code != 0
+    assert err.strip() == (f"metazoo: error: method.histroy_length: unknown key in {yaml_file} line 5; "
+                           "did you mean 'history_length'?")
+
+
+def test_the_fixture_takes_the_module_of_a_plugin_that_is_also_pip_installed(installed_plugin, metazoo_plugin):
+    registry = metazoo_plugin(installed_plugin, name="under-test")
+    assert registry.entry("method", "authored").plugin == "under-test"
+    assert "authored" not in plugins.plugin_infos()  # the installed copy of the same module is skipped
+
+
+def test_the_fixture_takes_components_of_a_plugin_that_is_also_pip_installed(installed_plugin, metazoo_plugin,
+                                                                             metazoo_cli):
+    registry = metazoo_plugin(methods=[installed_plugin.Authored], name="components-under-test")
+    assert registry.entry("method", "authored").plugin == "components-under-test"
+    code, out, err = metazoo_cli("list")
+    assert code == 0 and "authored" in out
+    assert "registered first" not in err  # a plugin registered in code shadows the installed one quietly
