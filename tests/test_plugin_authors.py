@@ -136,3 +136,21 @@ def test_the_fixture_takes_components_of_a_plugin_that_is_also_pip_installed(ins
     code, out, err = metazoo_cli("list")
     assert code == 0 and "authored" in out
     assert "registered first" not in err  # a plugin registered in code shadows the installed one quietly
+
+
+def test_a_builtin_method_on_a_new_family_gets_the_presets_budget(tmp_path, metazoo_plugin, metazoo_cli):
+    import yaml
+
+    metazoo_plugin(task_samplers=[FakeTaskSampler])
+    shown = {}
+    for preset in ("cpu", "paper"):
+        code, out, err = metazoo_cli("config", "show", "--method", "emerald", "--agent", "ppo", "--family", "fake",
+                                     "--preset", preset)
+        assert code == 0, err
+        shown[preset] = yaml.safe_load(out)["method"]
+    assert (shown["cpu"]["offline_steps"], shown["cpu"]["epochs"]) == (5000, 30)
+    assert (shown["paper"]["offline_steps"], shown["paper"]["epochs"]) == (50000, 3000)
+    code, _, err = metazoo_cli("train", "--method", "emerald", "--agent", "ppo", "--family", "fake", "--preset",
+                               "paper", "--run-dir", str(tmp_path / "run"))
+    assert code != 0 and "leaves no policy steps after method.offline_steps=50000" in err
+    assert list(tmp_path.iterdir()) == []
