@@ -8,6 +8,32 @@ Two halves:
   arrays (offline datasets, replay buffers), so memory per transition does not grow with H.
 
 Both hold past transitions only: the window that goes with the transition at step t ends at t-1.
+
+Row layout
+----------
+One transition is one float32 row of width ``EnvSpec.transition_dim = 2 * obs_dim + action_dim + 1``,
+with ``O = obs_dim`` and ``A = action_dim``:
+
+| columns              | holds                                                              |
+|----------------------|--------------------------------------------------------------------|
+| ``[0, O)``           | s, the observation the action was taken in (flattened)             |
+| ``[O, O + A)``       | a: a one-hot vector of the ``A = n`` actions for a ``Discrete(n)``  |
+|                      | space; for a ``Box`` space the action as sent to the env's step    |
+| ``O + A``            | r, the raw env reward (no normalisation, no scaling)                |
+| ``[O + A + 1, 2O + A + 1)`` | s', the next observation; on the last step of an episode the |
+|                      | true final observation, not the first one of the next episode      |
+
+Windows
+-------
+A window has ``H`` (``length``) rows: the last ``min(H, n)`` of the ``n`` transitions since the
+history was last reset, oldest first, followed by zero rows; its mask is 1 on the real rows. When
+more than ``H`` transitions have been seen, the oldest ones drop out (a sliding window of the most
+recent ``H``).
+
+When a history is emptied is the wrapper's ``reset_on`` (``metazoo.envs.HistoryVecEnv``), one of
+``"episode"`` (at the end of every episode: CaDM, Stacked, the paper's Algorithm 2) or ``"trial"``
+(when the env's task trial of ``episodes_per_trial`` episodes ends: VariBAD, RL2-style methods);
+any other value is a ``ValueError``. A reset of the vector env empties every history.
 """
 
 from __future__ import annotations
@@ -19,7 +45,7 @@ from metazoo.interfaces import EnvSpec
 
 
 def encode_actions(actions: np.ndarray, spec: EnvSpec) -> np.ndarray:
-    """Actions as float rows: one-hot for discrete spaces, as they are for continuous ones."""
+    """Actions as float rows: one-hot of width ``spec.action_dim`` if discrete, unchanged if continuous."""
     actions = np.asarray(actions)
     if spec.action_kind == "discrete":
         return np.eye(spec.action_dim, dtype=np.float32)[actions.reshape(-1).astype(np.int64)]
@@ -29,7 +55,7 @@ def encode_actions(actions: np.ndarray, spec: EnvSpec) -> np.ndarray:
 def transition_rows(
     obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray, spec: EnvSpec
 ) -> np.ndarray:
-    """Rows ``[s, a, r, s']`` of width ``spec.transition_dim``."""
+    """Rows ``[s, a, r, s']`` of width ``spec.transition_dim`` (the module's "Row layout"); rewards stay raw."""
     n = len(obs)
     return np.concatenate(
         [

@@ -1,14 +1,21 @@
 """The architecture of metazoo in one file: the abstract bases every plugin implements.
 
-A training run ties five kinds of component together::
+A training run ties five kinds of component together (what ``metazoo.train.Trainer`` does)::
+
+    from metazoo.envs import make_vec_env, spec_of
 
     sampler = TaskSampler(family_config, seed=seed)          # the task family
     sets = sampler.task_sets()                               # {"train": (...), "moderate": (...), ...}
-    method = Method(method_config, spec=EnvSpec.of(sampler), seed=seed)
-    used = method.pretrain(PretrainContext(sampler, sets["train"], budget, seed))   # offline phase
-    venv = method.wrap_env(make_multitask_vec_env(sampler, sets["train"], ...), training=True)
+    spec = spec_of(sampler, action_kind)                     # EnvSpec.of(sampler.make_env(kind), sampler.horizon)
+    method = Method(method_config, spec=spec, seed=seed)
+    used = method.pretrain(PretrainContext(sampler, sets["train"], budget=total_steps, seed=seed))
+    venv = make_vec_env(sampler, sets["train"], n_envs=n_envs, action_kind=action_kind,
+                        episodes_per_trial=method.episodes_per_trial, seed=seed)
+    venv = method.wrap_env(venv, training=True)              # the observation pipeline
     agent = Agent(agent_config, venv, seed=seed, **method.agent_kwargs(AgentInfo.of(Agent)))
-    agent.learn(total_steps - used, callback=method.callbacks() + [evaluation, checkpoints])
+    agent.learn(total_steps - used, [*method.callbacks(), evaluation_and_checkpoints])
+    agent.save(folder)                                       # later, on an agent built the same way:
+    agent.load(folder)                                       # restores it in place
 
 Encoders and ARMs are torch modules that methods build by name from the registry, so that a user
 can swap, say, an LSTM task encoder for a GRU one without touching the method.
@@ -257,7 +264,8 @@ class Agent(Component):
         agent = Agent(config, venv, seed=0, policy_kwargs={...}, algo_kwargs={...}, logdir=path)
         agent.learn(steps, callbacks)                 # continues from agent.num_timesteps
         actions, state = agent.predict(obs, state, episode_start, deterministic=True)
-        agent.save(path); agent = Agent.load(path, config, venv, seed=0, ...)
+        agent.save(path)
+        agent.load(path)      # in place, on an agent built with the same config and env
     """
 
     on_policy: ClassVar[bool] = True
