@@ -431,7 +431,7 @@ def latent_pca(run_path: Path, path: Path, *, steps: int = 50, train_tasks: int 
     from metazoo.progress import Progress
     from metazoo.train import Trainer
 
-    trainer = Trainer.resume(run_path, Progress(enabled=False))
+    trainer = Trainer.resume(run_path, Progress(enabled=False), lock=False)  # reads the run, writes nothing
     if not isinstance(getattr(trainer.method, "arm", None), ARM) or not trainer.load_latest():
         return None
     sets = trainer.sets

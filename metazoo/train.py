@@ -159,10 +159,14 @@ class Trainer:
         return cls._locked(run, lambda: cls(exp, run, progress, sets))
 
     @classmethod
-    def resume(cls, path: str | Path, progress: Progress | None = None) -> Trainer:
-        """The run in ``path``, continued from its latest checkpoint (or from scratch if it has none)."""
+    def resume(cls, path: str | Path, progress: Progress | None = None, *, lock: bool = True) -> Trainer:
+        """The run in ``path``, continued from its latest checkpoint (or from scratch if it has none).
+
+        ``lock`` holds the run's lock until ``run`` ends (a reader that writes nothing may pass False).
+        """
         run = RunDir.open(path)
-        run.lock()
+        if lock:
+            run.lock()
         return cls._locked(run, lambda: cls(resolve(config_file=run.config_path), run, progress))
 
     @staticmethod
