@@ -200,7 +200,9 @@ class RunDir:
         path = check_new_path(Path(path))
         tmp = path.with_name(f".{path.name}.creating")
         try:
-            if path.exists() and (not path.is_dir() or any(path.iterdir())):
+            if path.exists() and not path.is_dir():
+                raise RunDirError(f"run directory {path} is a file, not a folder; pass another --run-dir")
+            if path.exists() and any(path.iterdir()):
                 raise RunDirError(f"run directory {path} already exists and is not empty; pass another "
                                   "--run-dir or resume it with --resume")
             shutil.rmtree(tmp, ignore_errors=True)

@@ -138,7 +138,8 @@ def test_run_directory_problems(capsys, tmp_path):
     a_file.write_text("x")
     cases = [
         (a_file / "run", "cannot create run directory"),
-        (a_file, "already exists"),
+        (a_file, "is a file, not a folder"),
+        (tmp_path, "already exists and is not empty"),
         (tmp_path / ("r" * 300), "longer than the"),
         (Path("."), "names an existing folder"),
         (tmp_path / "caf\udce9", "is not valid UTF-8"),

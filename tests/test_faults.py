@@ -180,8 +180,10 @@ def test_kill_9_at_random_moments_then_resume_finishes_the_budget(tmp_path, ever
     assert redone and max(redone) <= INTERVAL, redone
     metrics = RunDir(run).metrics()  # every line readable
     assert metrics[0]["phase"] == "pretrain" and any(r["phase"] == "resume" for r in metrics)
-    assert [p.name for p in (run / "checkpoints").iterdir() if p.is_dir()] == [
-        (run / "checkpoints" / "LATEST").read_text().strip()]
+    # Only the latest checkpoint and the sealed one before it (the fallback of a damaged latest) are kept.
+    folders = sorted(p.name for p in (run / "checkpoints").iterdir() if p.is_dir())
+    assert len(folders) == 2 and folders[-1] == (run / "checkpoints" / "LATEST").read_text().strip(), folders
+    assert all((run / "checkpoints" / name / "state.json").is_file() for name in folders)
 
 
 def test_resume_without_a_checkpoint_starts_over_and_forgets_stale_metrics(tmp_path, metazoo_plugin, metazoo_cli):
@@ -215,7 +217,10 @@ def test_a_checkpoint_at_the_latest_step_never_replaces_the_latest_in_place(tmp_
     assert second != first and (first / "state.json").is_file()
     assert run.latest_checkpoint()[0] == first
     run.commit_checkpoint(second, {"policy_steps": 64})
-    assert run.latest_checkpoint()[0] == second and not first.exists()
+    assert run.latest_checkpoint()[0] == second and run.sealed_checkpoints() == [second, first]
+    third = run.new_checkpoint(128)
+    run.commit_checkpoint(third, {"policy_steps": 128})
+    assert run.sealed_checkpoints() == [third, second] and not first.exists()
 
 
 # --------------------------------------------------------------------------------------------
