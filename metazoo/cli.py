@@ -10,7 +10,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import NoReturn
 
 from metazoo import plugins
 from metazoo.config import SECTIONS, to_yaml
@@ -190,26 +190,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Warnings about plugins, printed as one line each (without Python's source-line echo).
+#: Warnings about plugins, printed as one line each (without Python's file, line and source echo).
 PLUGIN_WARNINGS = (plugins.PluginImportWarning, plugins.PluginHookWarning, plugins.PluginRegistrationWarning)
 
 
-def _show_warning(default: Callable[..., None], message: Warning | str, category: type[Warning], filename: str,
-                  lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
+def _format_warning(default: Callable[..., str], message: Warning | str, category: type[Warning], filename: str,
+                    lineno: int, line: str | None = None) -> str:
     if issubclass(category, PLUGIN_WARNINGS):
-        print(f"warning: {message}", file=file or sys.stderr)
-    else:
-        default(message, category, filename, lineno, file, line)
+        return f"warning: {message}\n"
+    return default(message, category, filename, lineno, line)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module="stable_baselines3")
-    shown = warnings.showwarning
-    warnings.showwarning = functools.partial(_show_warning, shown)
+    formatted = warnings.formatwarning
+    warnings.formatwarning = functools.partial(_format_warning, formatted)
     try:
         return _main(argv)
     finally:
-        warnings.showwarning = shown
+        warnings.formatwarning = formatted
 
 
 def _main(argv: Sequence[str] | None) -> int:

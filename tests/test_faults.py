@@ -323,8 +323,8 @@ def test_a_full_disk_while_checkpointing_says_what_to_free_and_keeps_the_previou
     assert "no space left" in message and "free space" in message and "--resume" in message
     kept = RunDir(run).latest_checkpoint()
     assert kept is not None and kept[1]["policy_steps"] == 128 and kept[0].name in message
-    # Only the kept checkpoint remains: the partial one was removed.
-    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["LATEST", kept[0].name]
+    # Only the kept checkpoint and the sealed one before it remain: the partial one was removed.
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["LATEST", "step-0000000000", kept[0].name]
     monkeypatch.setattr(SB3Agent, "save", real_save)
     code, _, err = metazoo_cli("train", "--resume", str(run), "--quiet")
     assert code == 0, err

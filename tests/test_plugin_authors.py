@@ -7,11 +7,13 @@ import os
 import subprocess
 import sys
 import types
+import warnings
 from pathlib import Path
 
 import pytest
 
 from metazoo import hookimpl, plugins
+from metazoo.plugins import PluginHookWarning, PluginRegistrationWarning
 from metazoo.testing import FakeTaskSampler, make_plugin
 
 PLUGIN_SOURCE = '''
@@ -61,10 +63,12 @@ def installed_plugin(tmp_path, monkeypatch):
 
 
 def test_a_misspelled_hook_is_a_warning_naming_plugin_hook_and_the_closest_hook(installed_plugin, metazoo_cli):
-    code, out, err = metazoo_cli("list")
+    with pytest.warns(PluginHookWarning) as caught:
+        code, out, _ = metazoo_cli("list")
     assert code == 0 and "authored" in out and "emerald" in out
-    assert ("warning: metazoo plugin 'authored': implements 'register_method', which is not a metazoo hook; "
-            "did you mean 'register_methods'?") in err
+    assert [str(w.message) for w in caught] == [
+        "metazoo plugin 'authored': implements 'register_method', which is not a metazoo hook; did you mean "
+        "'register_methods'? it is ignored (the hooks are listed in docs/hooks.md)"]
     code, out, _ = metazoo_cli("plugins")
     assert code == 0 and "implements 'register_method'" in out and "classic" in out
 
@@ -80,11 +84,13 @@ def test_a_name_registered_twice_keeps_the_first_and_the_cli_works(metazoo_plugi
     first = types.SimpleNamespace(register_methods=hookimpl(lambda register: register(Impostor)))
     metazoo_plugin(first, name="impostor")
     metazoo_plugin(make_plugin(methods=[Impostor]), name="second-impostor")
-    plugins.reset()  # the registry is built again inside the command, which prints the warning
-    code, out, err = metazoo_cli("plugins")
+    plugins.reset()  # the registry is built again inside the command, which warns
+    with pytest.warns(PluginRegistrationWarning) as caught:
+        code, out, _ = metazoo_cli("plugins")
     assert code == 0 and "classic" in out
-    assert ("metazoo plugin 'second-impostor': registers method 'none', which plugin 'impostor' registered first; "
-            "the first is kept") in err
+    assert [str(w.message) for w in caught] == [
+        "metazoo plugin 'second-impostor': registers method 'none', which plugin 'impostor' registered first; "
+        "the first is kept (disable one with METAZOO_DISABLE_PLUGINS)"]
     assert "registers method 'none', which plugin 'impostor' registered first" in out
     assert plugins.registry().entry("method", "none").plugin == "impostor"
 
@@ -131,11 +137,14 @@ def test_the_fixture_takes_the_module_of_a_plugin_that_is_also_pip_installed(ins
 
 def test_the_fixture_takes_components_of_a_plugin_that_is_also_pip_installed(installed_plugin, metazoo_plugin,
                                                                              metazoo_cli):
-    registry = metazoo_plugin(methods=[installed_plugin.Authored], name="components-under-test")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        registry = metazoo_plugin(methods=[installed_plugin.Authored], name="components-under-test")
     assert registry.entry("method", "authored").plugin == "components-under-test"
-    code, out, err = metazoo_cli("list")
+    # a plugin registered in code shadows the installed one quietly
+    assert not [w for w in caught if issubclass(w.category, PluginRegistrationWarning)]
+    code, out, _ = metazoo_cli("list")
     assert code == 0 and "authored" in out
-    assert "registered first" not in err  # a plugin registered in code shadows the installed one quietly
 
 
 def test_a_builtin_method_on_a_new_family_gets_the_presets_budget(tmp_path, metazoo_plugin, metazoo_cli):
