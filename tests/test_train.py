@@ -50,8 +50,10 @@ def test_resume_continues_from_the_latest_checkpoint(tmp_path):
     trainer.checkpoint()
     trainer.agent.learn(512)
     trainer.checkpoint()  # as if killed right after this checkpoint
+    trainer.run_dir.unlock()  # a killed process's lock goes with it
     resumed = Trainer.resume(tmp_path / "run")
     assert resumed._restore() and resumed.agent.num_timesteps == 512
+    resumed.run_dir.unlock()
     results = Trainer.resume(tmp_path / "run").run()
     assert results["env_steps"]["policy"] >= 1024
     assert json.loads((tmp_path / "run" / "results.json").read_text())["regimes"]["train"]["envs"]
