@@ -11,7 +11,8 @@ Fixtures: ``metazoo_plugin`` (register components or a plugin object for one tes
 ``fake_sampler`` (the ``fake`` task family of ``metazoo.testing``).
 
 pytest loads this module (through the ``pytest11`` entry point) in every session of an environment
-where metazoo is installed; the testing kit itself is imported when a test asks for a fixture.
+where metazoo is installed with pytest, which its ``test`` extra brings (``pip install "metazoo[test]"``);
+the testing kit itself is imported when a test asks for a fixture.
 """
 
 from __future__ import annotations
@@ -36,6 +37,10 @@ def metazoo_plugin() -> Iterator[Callable[..., Registry]]:
     ``metazoo_plugin(obj, name=None, version="0")`` registers a plugin object (a module, or anything
     with ``@hookimpl`` functions); ``metazoo_plugin(methods=[A], task_samplers=[B], ...)`` builds one
     with ``metazoo.testing.make_plugin``. Returns the registry with the plugin loaded.
+
+    The plugin may also be pip-installed (the usual state of its author's environment): plugins
+    registered here load before the installed ones, an installed entry point that is the same module
+    is skipped, and the names registered here win over the installed ones without a warning.
     """
     from metazoo import plugins
     from metazoo.testing import make_plugin
