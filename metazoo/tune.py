@@ -562,8 +562,11 @@ def prepare(spec: TuneSpec) -> TuneSpec:
     out = spec.out or str(Path("tuning") / name)
     storage = spec.storage or f"sqlite:///{Path(out).resolve() / 'study.db'}"
     spec = TuneSpec(**{**asdict(spec), "study_name": name, "out": out, "storage": storage, "seed": s.seed})
+    from metazoo.train import check_budget
+
     for params in cells(study_setup(spec)[0]):
         exp = resolve_cell(spec, params)
+        check_budget(exp)
         validation_split(exp.family_cls(exp.family, seed=s.seed).task_sets(), spec.validation_fraction)
     _open_out_and_storage(spec)
     return spec

@@ -258,6 +258,13 @@ def test_tune_storage_errors_leave_nothing(capsys, tmp_path, storage, expected):
     assert listing(tmp_path) == set()
 
 
+def test_tune_checks_every_cells_budget_before_writing(capsys, tmp_path):
+    one_line_error(capsys, [*TUNE, "--set", "agent.batch_size=5000", "--set", "agent.n_steps=4096", "--set",
+                            "experiment.total_steps=1000", "--out", str(tmp_path / "out")],
+                   "agent.batch_size=5000 is larger than the 1000 policy steps")
+    assert listing(tmp_path) == set()
+
+
 def test_tune_output_folder_that_is_a_file_or_below_one(capsys, tmp_path):
     a_file = tmp_path / "a-file"
     a_file.write_text("x")
