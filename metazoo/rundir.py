@@ -300,7 +300,8 @@ class RunDir:
         fsync_dir(self.checkpoints)
         self.remove_stale_checkpoints()
 
-    def _latest_name(self) -> str | None:
+    def latest_name(self) -> str | None:
+        """The checkpoint folder ``LATEST`` names, or None before the first checkpoint."""
         marker = self.checkpoints / LATEST
         if not marker.is_file():
             return None
@@ -311,7 +312,7 @@ class RunDir:
 
         Folders named after ``LATEST``'s are writes a crash interrupted, never candidates.
         """
-        latest = self._latest_name()
+        latest = self.latest_name()
         if latest is None:
             return []
         older = sorted((p for p in self.checkpoints.iterdir() if p.is_dir() and p.name < latest
@@ -337,7 +338,7 @@ class RunDir:
 
     def latest_checkpoint(self) -> tuple[Path, dict[str, Any]] | None:
         """The checkpoint ``LATEST`` names and its state, without checking its files."""
-        latest = self._latest_name()
+        latest = self.latest_name()
         if latest is None:
             return None
         path = self.checkpoints / latest

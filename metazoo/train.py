@@ -200,7 +200,8 @@ class Trainer:
         candidates = self.run_dir.sealed_checkpoints()
         if not candidates:
             return self.run_dir.latest_checkpoint()  # None, or the error for a LATEST naming nothing
-        problems: list[str] = []
+        named = self.run_dir.latest_name()
+        problems = [] if candidates[0].name == named else [f"the latest checkpoint {named!r} is missing"]
         for path in candidates:
             problem = self._load_checkpoint(path)
             if problem is None:

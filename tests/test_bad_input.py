@@ -368,3 +368,14 @@ def test_two_resumes_at_once_exactly_one_trains(tmp_path, partial_run):
     assert len(lines) == 1 and f"is in use by process {winners[0][0]}" in lines[0], lines
     assert _eval_steps(run) == [400]
     assert json.loads((run / "results.json").read_text())["env_steps"]["policy"] == 400
+
+
+def test_a_missing_latest_checkpoint_folder_falls_back_with_a_notice(capsys, tmp_path, finished_run):
+    run = copy_run(finished_run, tmp_path / "run")
+    latest = (run / CHECKPOINTS / LATEST).read_text().strip()
+    shutil.rmtree(run / CHECKPOINTS / latest)
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--quiet", "--episodes", "1"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"metazoo: warning: the latest checkpoint {latest!r} is missing; continuing from the previous "
+                   f"checkpoint {checkpoint_folders(run)[0].name} (200 policy steps)"]
