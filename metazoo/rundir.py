@@ -2,6 +2,9 @@
 
 Checkpoints are written into a fresh folder, completed by ``state.json``, and only then named in
 ``checkpoints/LATEST`` (an atomic rename), so a crash mid-write never leaves an unreadable one.
+The sealed checkpoint before the latest is kept as well, and ``state.json`` records each file's size
+and hash, so that a file damaged later is found and the previous checkpoint used instead. A process
+that works on a run holds an exclusive ``flock`` on its ``.lock`` file (``RunDir.lock``).
 """
 
 from __future__ import annotations
