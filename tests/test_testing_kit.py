@@ -393,7 +393,8 @@ def test_the_pytest_plugin_registers_for_one_test_only(pytester, monkeypatch):
             code, out, err = metazoo_cli("train", "--method", "mine", "--agent", "ppo", "--family", "fake",
                                          "--quiet", "--run-dir", str(tmp_path / "run"),
                                          "--set", "experiment.total_steps=64", "--set", "experiment.eval_episodes=1",
-                                         "--set", "agent.n_envs=1", "--set", "agent.n_steps=32")
+                                         "--set", "agent.n_envs=1", "--set", "agent.n_steps=32",
+                                         "--set", "agent.batch_size=32")
             assert code == 0, err
             assert fake_sampler.horizon == 8
 
