@@ -26,7 +26,7 @@ from metazoo.rundir import CHECKPOINTS, LATEST
 TINY = ["--set", "experiment.total_steps=300", "--set", "experiment.eval_every=100000", "--set",
         "experiment.eval_episodes=1", "--set", "experiment.checkpoint_every=100", "--set",
         "agent.learning_starts=50", "--set", "agent.batch_size=16", "--set", "agent.net_arch=[8]"]
-SAC = ["train", "--method", "none", "--agent", "sac", "--family", "pendulum", "--quiet"]
+SAC = ["train", "--method", "none", "--agent", "sac", "--family", "cartpole", "--quiet"]
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str], args: list[str], expected: str) -> str:
