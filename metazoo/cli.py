@@ -3,18 +3,38 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from metazoo import plugins
 from metazoo.config import SECTIONS, to_yaml
 from metazoo.errors import MetazooError
 from metazoo.experiment import Experiment, resolve
 from metazoo.progress import Progress
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every other metazoo error."""
+
+    def error(self, message: str) -> NoReturn:
+        raise MetazooError(f"{message}; see `{self.prog} --help`")
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
 
 
 def _experiment_args(parser: argparse.ArgumentParser) -> None:
@@ -39,13 +59,19 @@ def default_run_dir(exp: Experiment) -> Path:
     return Path("runs") / f"{s.method}-{s.agent}-{s.family}-{s.preset}-s{s.seed}-{stamp}"
 
 
+#: Options of ``metazoo train`` that a resumed run takes from its own folder, so ``--resume`` refuses them.
+RESUME_FORBIDS = {"method": "--method", "agent": "--agent", "family": "--family", "preset": "--preset",
+                  "seed": "--seed", "config": "--config", "overrides": "--set", "run_dir": "--run-dir"}
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from metazoo.train import Trainer
 
     progress = Progress(enabled=not args.quiet)
     if args.resume:
-        if args.method or args.agent or args.family or args.config or args.overrides or args.preset:
-            raise MetazooError("--resume continues a run with its saved config; drop the other options")
+        extra = [flag for name, flag in RESUME_FORBIDS.items() if getattr(args, name) not in (None, [])]
+        if extra:
+            raise MetazooError(f"--resume continues a run with its saved config and folder; drop {', '.join(extra)}")
         trainer = Trainer.resume(args.resume, progress)
     else:
         exp = _resolve(args)
@@ -95,7 +121,7 @@ def _doc(obj: object) -> str:
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     for name, info in sorted(plugins.plugin_infos().items()):
-        status = f"FAILED: {info.error}" if info.error else "ok"
+        status = f"FAILED: {info.error}" if info.error else ("; ".join(info.problems) or "ok")
         print(f"{name:16s} {info.version:10s} {info.module:32s} {status}")
     return 0
 
@@ -132,7 +158,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="metazoo", description="Meta-RL methods, agents and task families.")
+    parser = Parser(prog="metazoo", description="Meta-RL methods, agents and task families.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train a method on a task family and evaluate it on unseen tasks")
@@ -144,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="evaluate a saved run again")
     ev.add_argument("run_dir", help="a run directory written by metazoo train")
-    ev.add_argument("--episodes", type=int, help="episodes per test environment (default: the run's)")
+    ev.add_argument("--episodes", type=positive_int, help="episodes per test environment (default: the run's)")
     ev.add_argument("--quiet", action="store_true", help="no progress lines")
     ev.set_defaults(func=cmd_evaluate)
 
@@ -164,8 +190,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Warnings about plugins, printed as one line each (without Python's file, line and source echo).
+PLUGIN_WARNINGS = (plugins.PluginImportWarning, plugins.PluginHookWarning, plugins.PluginRegistrationWarning)
+
+
+def _format_warning(default: Callable[..., str], message: Warning | str, category: type[Warning], filename: str,
+                    lineno: int, line: str | None = None) -> str:
+    if issubclass(category, PLUGIN_WARNINGS):
+        return f"warning: {message}\n"
+    return default(message, category, filename, lineno, line)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module="stable_baselines3")
+    formatted = warnings.formatwarning
+    warnings.formatwarning = functools.partial(_format_warning, formatted)
+    try:
+        return _main(argv)
+    finally:
+        warnings.formatwarning = formatted
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

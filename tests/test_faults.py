@@ -180,8 +180,10 @@ def test_kill_9_at_random_moments_then_resume_finishes_the_budget(tmp_path, ever
     assert redone and max(redone) <= INTERVAL, redone
     metrics = RunDir(run).metrics()  # every line readable
     assert metrics[0]["phase"] == "pretrain" and any(r["phase"] == "resume" for r in metrics)
-    assert [p.name for p in (run / "checkpoints").iterdir() if p.is_dir()] == [
-        (run / "checkpoints" / "LATEST").read_text().strip()]
+    # Only the latest checkpoint and the sealed one before it (the fallback of a damaged latest) are kept.
+    folders = sorted(p.name for p in (run / "checkpoints").iterdir() if p.is_dir())
+    assert len(folders) == 2 and folders[-1] == (run / "checkpoints" / "LATEST").read_text().strip(), folders
+    assert all((run / "checkpoints" / name / "state.json").is_file() for name in folders)
 
 
 def test_resume_without_a_checkpoint_starts_over_and_forgets_stale_metrics(tmp_path, metazoo_plugin, metazoo_cli):
@@ -215,7 +217,10 @@ def test_a_checkpoint_at_the_latest_step_never_replaces_the_latest_in_place(tmp_
     assert second != first and (first / "state.json").is_file()
     assert run.latest_checkpoint()[0] == first
     run.commit_checkpoint(second, {"policy_steps": 64})
-    assert run.latest_checkpoint()[0] == second and not first.exists()
+    assert run.latest_checkpoint()[0] == second and run.sealed_checkpoints() == [second, first]
+    third = run.new_checkpoint(128)
+    run.commit_checkpoint(third, {"policy_steps": 128})
+    assert run.sealed_checkpoints() == [third, second] and not first.exists()
 
 
 # --------------------------------------------------------------------------------------------
@@ -318,8 +323,8 @@ def test_a_full_disk_while_checkpointing_says_what_to_free_and_keeps_the_previou
     assert "no space left" in message and "free space" in message and "--resume" in message
     kept = RunDir(run).latest_checkpoint()
     assert kept is not None and kept[1]["policy_steps"] == 128 and kept[0].name in message
-    # Only the kept checkpoint remains: the partial one was removed.
-    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["LATEST", kept[0].name]
+    # Only the kept checkpoint and the sealed one before it remain: the partial one was removed.
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["LATEST", "step-0000000000", kept[0].name]
     monkeypatch.setattr(SB3Agent, "save", real_save)
     code, _, err = metazoo_cli("train", "--resume", str(run), "--quiet")
     assert code == 0, err
