@@ -39,9 +39,26 @@ class TransitionDataset:
         return transition_rows(self.obs, self.actions, self.rewards, self.next_obs, self.spec)
 
     def batch(self, index: np.ndarray, length: int, rows: np.ndarray | None = None) -> dict[str, torch.Tensor]:
-        """Tensors for the transitions at ``index`` with their past windows of ``length``."""
+        """Tensors for the transitions at ``index``, each with its own trailing window of ``length``.
+
+        ``group[i]`` says which row of ``window`` / ``mask`` goes with sample i (here: its own, i).
+        """
         rows = self.rows() if rows is None else rows
         window, mask = gather_windows(rows, index, self.start[index], length)
+        return self._tensors(index, window, mask, np.arange(len(index)))
+
+    def context_batch(self, groups: Sequence[np.ndarray], anchors: np.ndarray, length: int,
+                      rows: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+        """Tensors for the samples of ``groups``, group g sharing one window: the (at most ``length``)
+        transitions of its episode before ``anchors[g]``."""
+        rows = self.rows() if rows is None else rows
+        window, mask = gather_windows(rows, anchors, self.start[anchors], length)
+        index = np.concatenate(groups)
+        group = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+        return self._tensors(index, window, mask, group)
+
+    def _tensors(self, index: np.ndarray, window: np.ndarray, mask: np.ndarray,
+                 group: np.ndarray) -> dict[str, torch.Tensor]:
         return {
             "obs": torch.as_tensor(self.obs[index], dtype=torch.float32),
             "actions": torch.as_tensor(encode_actions(self.actions[index], self.spec)),
@@ -49,24 +66,60 @@ class TransitionDataset:
             "next_obs": torch.as_tensor(self.next_obs[index], dtype=torch.float32),
             "window": torch.as_tensor(window),
             "mask": torch.as_tensor(mask),
+            "group": torch.as_tensor(group, dtype=torch.int64),
             "task": torch.as_tensor(self.task[index]),
         }
 
-    def batches(self, batch_size: int, rng: np.random.Generator, *, length: int,
-                mix_tasks: bool = True) -> Iterator[dict[str, torch.Tensor]]:
-        """One epoch of minibatches: shuffled across tasks, or task after task when not ``mix_tasks``."""
-        rows = self.rows()
-        if mix_tasks:
-            order = rng.permutation(self.size)
-            chunks = [order[i:i + batch_size] for i in range(0, self.size, batch_size)]
-        else:
-            chunks = []
-            for t in np.unique(self.task):
-                idx = rng.permutation(np.flatnonzero(self.task == t))
-                chunks += [idx[i:i + batch_size] for i in range(0, len(idx), batch_size)]
-        for chunk in chunks:
-            yield self.batch(chunk, length, rows)
+    def batches(self, batch_size: int, rng: np.random.Generator, *, length: int, mix_tasks: bool = True,
+                context: str = "trailing", groups: int = 1) -> Iterator[dict[str, torch.Tensor]]:
+        """One epoch of minibatches.
 
+        ``context="trailing"``: each sample with its own trailing window; batches shuffled across tasks, or
+        task after task when not ``mix_tasks``. ``context="task"`` (the paper's Algorithm 1): each batch
+        holds ``groups`` groups of ``batch_size // groups`` samples of one task, and each group shares one
+        window (``context_windows``) that neither contains nor immediately precedes any of its samples.
+        """
+        rows = self.rows()
+        if context == "trailing":
+            if mix_tasks:
+                order = rng.permutation(self.size)
+                chunks = [order[i:i + batch_size] for i in range(0, self.size, batch_size)]
+            else:
+                chunks = self._task_chunks(batch_size, rng)
+            for chunk in chunks:
+                yield self.batch(chunk, length, rows)
+            return
+        if context != "task":
+            raise ValueError(f"context must be 'trailing' or 'task', not {context!r}")
+        chunks = self._task_chunks(max(1, batch_size // groups), rng)
+        if mix_tasks:
+            chunks = [chunks[i] for i in rng.permutation(len(chunks))]
+        anchors = self.context_anchors(chunks, rng)
+        lower = np.maximum(self.start[anchors], anchors - length)
+        kept = [chunk[(chunk < lo) | (chunk > a)] for chunk, lo, a in zip(chunks, lower, anchors, strict=True)]
+        for i in range(0, len(chunks), groups):
+            members = [j for j in range(i, min(i + groups, len(chunks))) if len(kept[j])]
+            if members:
+                yield self.context_batch([kept[j] for j in members], anchors[members], length, rows)
+
+    def context_anchors(self, chunks: Sequence[np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        """For each chunk (samples of one task), a random transition of the same task whose trailing window
+        serves as the chunk's context. Transitions with at least one row of history are preferred, as a
+        policy sees them from its second step on."""
+        pools = {}
+        for t in np.unique(self.task):
+            same = np.flatnonzero(self.task == t)
+            with_history = same[same > self.start[same]]
+            pools[t] = with_history if len(with_history) else same
+        return np.array([rng.choice(pools[self.task[chunk[0]]]) for chunk in chunks], dtype=np.int64)
+
+    def _task_chunks(self, size: int, rng: np.random.Generator) -> list[np.ndarray]:
+        """Each task's transitions, shuffled and cut into chunks of at most ``size``, task after task."""
+        chunks = []
+        for t in np.unique(self.task):
+            idx = rng.permutation(np.flatnonzero(self.task == t))
+            chunks += [idx[i:i + size] for i in range(0, len(idx), size)]
+        return chunks
 
 def collect_random(sampler: TaskSampler, tasks: Sequence[Task], steps: int, spec: EnvSpec, *, seed: int,
                    progress=None) -> TransitionDataset:

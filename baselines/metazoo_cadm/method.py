@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,7 +11,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.datasets import TransitionDataset, collect_random
 from metazoo.envs import ARMObservation
-from metazoo.errors import TrainingDivergedError
+from metazoo.fitting import Fit
 from metazoo.history import encode_actions, gather_windows
 from metazoo.interfaces import EnvSpec, Method, PretrainContext
 from metazoo_cadm.config import CadmConfig
@@ -77,32 +76,13 @@ class Cadm(Method):
         self.arm.set_normalisation(torch.as_tensor(data.obs), torch.as_tensor(samples.actions),
                                    torch.as_tensor(data.next_obs))
         steps = max(1, data.size // c.batch_size)
-        progress = ctx.progress if ctx else None
-        if progress is not None:
-            progress.start("cadm model", total=c.epochs, unit="epochs")
-        started, history = time.monotonic(), []
+        fit = Fit("cadm", epochs=c.epochs, diverged="CaDM model loss", fix="lower method.learning_rate",
+                  max_minutes=c.max_minutes, label="cadm model")
         self.arm.train()
-        for epoch in range(c.epochs):
-            sums: dict[str, float] = {}
-            for _ in range(steps):
-                losses = self.arm.losses(samples.batch(rng.integers(data.size, size=(c.ensemble_size, c.batch_size))))
-                if not torch.isfinite(losses["total"]):
-                    raise TrainingDivergedError(f"CaDM model loss became {losses['total'].item()} at epoch {epoch}; "
-                                                "lower method.learning_rate")
-                self.optimizer.zero_grad()
-                losses["total"].backward()
-                self.optimizer.step()
-                for k, v in losses.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach()) / steps
-            history.append(sums)
-            if ctx is not None and ctx.log is not None:
-                ctx.log({"phase": "cadm", "epoch": epoch, **{f"cadm/{k}": v for k, v in sums.items()}})
-            if progress is not None:
-                progress.update("cadm model", epoch + 1, loss=sums["total"])
-            if c.max_minutes and time.monotonic() - started > 60 * c.max_minutes:
-                break
-        if progress is not None:
-            progress.finish("cadm model")
+        history = fit.run(self.arm.losses, self.optimizer,
+                          lambda _: (samples.batch(rng.integers(data.size, size=(c.ensemble_size, c.batch_size)))
+                                     for _ in range(steps)),
+                          progress=ctx.progress if ctx else None, log=ctx.log if ctx else None)
         self._freeze()
         return history
 

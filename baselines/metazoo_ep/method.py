@@ -19,7 +19,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.datasets import TransitionDataset, collect_random
-from metazoo.errors import ConfigError, TrainingDivergedError
+from metazoo.errors import ConfigError
+from metazoo.fitting import Fit
 from metazoo.history import encode_actions, transition_rows
 from metazoo.interfaces import EnvSpec, Method, PretrainContext, Task
 from metazoo_ep.config import EpConfig
@@ -171,29 +172,22 @@ class Ep(Method):
         with_data = np.flatnonzero([len(i) > 0 for i in by_task])  # a tiny dataset may skip some tasks
         envs = [gym.wrappers.TimeLimit(sampler.make_env(self.spec.action_kind), max_episode_steps=sampler.horizon)
                 for _ in range(c.probe_batch)]
-        progress = ctx.progress if ctx else None
-        if progress is not None:
-            progress.start("ep probe", total=iterations, unit="iterations")
         used = 0
-        for it in range(iterations):
+
+        def batches(it: int) -> list[tuple]:
+            nonlocal used
             chosen = with_data[rng.integers(len(with_data), size=c.probe_batch)]
             rows, mask, log_prob, steps = self.rollout(envs, [tasks[t] for t in chosen], seed=self.seed + 1000 * it)
             used += steps
             index = np.stack([rng.choice(by_task[t], size=c.prediction_batch) for t in chosen])
             batch = {"obs": torch.as_tensor(data.obs[index]), "actions": torch.as_tensor(actions[index]),
                      "next_obs": torch.as_tensor(data.next_obs[index])}
-            metrics = self.update(rows, mask, log_prob, batch)
-            if not np.isfinite(metrics["prediction_loss"]):
-                raise TrainingDivergedError(f"PPO-EP prediction loss became {metrics['prediction_loss']} at iteration "
-                                            f"{it}; lower method.learning_rate")
-            if ctx is not None and ctx.log is not None:
-                ctx.log({"phase": "ep", "iteration": it, **{f"ep/{k}": v for k, v in metrics.items()}})
-            if progress is not None:
-                progress.update("ep probe", it + 1, gain=metrics["prediction_gain"])
+            return [(rows, mask, log_prob, batch)]
+
+        self.probe_fit(iterations).run(lambda b: self.losses(*b), self.optimizers, batches,
+                                       progress=ctx.progress if ctx else None, log=ctx.log if ctx else None)
         for env in envs:
             env.close()
-        if progress is not None:
-            progress.finish("ep probe")
         self._freeze()
         return used
 
@@ -222,23 +216,35 @@ class Ep(Method):
                 steps += 1
         return torch.as_tensor(rows), torch.as_tensor(mask), log_prob, steps
 
-    def update(self, rows: torch.Tensor, mask: torch.Tensor, log_prob: torch.Tensor,
-               batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
-        """One step of both learners; the reward is the prediction gain before the step."""
+    @staticmethod
+    def probe_fit(iterations: int) -> Fit:
+        """The shared fitting loop, set up for ``iterations`` probe iterations (one batch each)."""
+        return Fit("ep", epochs=iterations, diverged="PPO-EP loss", fix="lower method.learning_rate",
+                   label="ep probe", unit="iterations", show=("prediction_gain", "gain"))
+
+    @property
+    def optimizers(self) -> tuple[torch.optim.Optimizer, torch.optim.Optimizer]:
+        return self.model_optimizer, self.probe_optimizer
+
+    def losses(self, rows: torch.Tensor, mask: torch.Tensor, log_prob: torch.Tensor,
+               batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Both learners' losses; "total" sums them (they share no parameter, so one backward trains both).
+
+        The probing policy's reward is the prediction gain before the step, detached.
+        """
         epi, vanilla = self.models.prediction_errors(batch, self.models.embed(rows, mask))
         loss = epi.mean() + vanilla.mean()
-        self.model_optimizer.zero_grad()
-        loss.backward()
-        self.model_optimizer.step()
         reward = prediction_gain(epi, vanilla)
-        advantage = reward - reward.mean()
-        policy_loss = -(advantage * log_prob).mean()
-        self.probe_optimizer.zero_grad()
-        policy_loss.backward()
-        self.probe_optimizer.step()
-        return {"prediction_loss": float(loss.detach()), "epi_error": float(epi.detach().mean()),
-                "vanilla_error": float(vanilla.detach().mean()),
-                "prediction_gain": float(reward.mean())}
+        policy_loss = -((reward - reward.mean()) * log_prob).mean()
+        return {"total": loss + policy_loss, "prediction_loss": loss, "policy_loss": policy_loss,
+                "epi_error": epi.detach().mean(), "vanilla_error": vanilla.detach().mean(),
+                "prediction_gain": reward.mean()}
+
+    def update(self, rows: torch.Tensor, mask: torch.Tensor, log_prob: torch.Tensor,
+               batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
+        """One step of both learners on one probe batch; the mean losses."""
+        return self.probe_fit(1).run(lambda b: self.losses(*b), self.optimizers,
+                                     lambda _: [(rows, mask, log_prob, batch)])[0]
 
     def _freeze(self) -> None:
         self.pretrained = True

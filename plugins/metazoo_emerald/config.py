@@ -40,7 +40,14 @@ class EmeraldConfig(ComponentConfig):
     regulariser: Literal["pairwise", "frobenius"] = Field(
         "pairwise", description="'pairwise': mean of exp(-C_d ||psi(s+)-psi(s-)||^2) over random pairs "
         "(paper); 'frobenius': exp(-C_d ||X+ - X-||_F) over the batch (released code).")
-    mix_tasks: bool = Field(True, description="Batches mix tasks (True) or walk tasks one after another "
-                            "(False, the released code).")
+    context: Literal["task", "trailing"] = Field(
+        "task", description="Where z comes from in ARM training. 'task' (paper, Algorithm 1): one z per group "
+        "of samples of one task, from a window of that task's transitions that neither contains nor "
+        "immediately precedes the group's samples. 'trailing': each sample's own trailing window (lets phi "
+        "pass r_{t-1} and s_t through z; kept as an ablation). Policy time always uses the trailing window.")
+    context_groups: int = Field(8, gt=0, description="Task groups per ARM minibatch with context 'task', each "
+                                "of batch_size // context_groups samples sharing one z (the paper: 1).")
+    mix_tasks: bool = Field(True, description="Batches (or task groups) come in shuffled task order (True) or "
+                            "walk tasks one after another (False, the released code).")
     episodes_per_trial: int = Field(1, gt=0, description="Episodes per task trial; phi's history resets "
                                     "at every trial (Algorithm 2 resets per episode).")

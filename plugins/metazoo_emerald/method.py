@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,7 +11,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.datasets import TransitionDataset, collect_random
 from metazoo.envs import ARMObservation
-from metazoo.errors import TrainingDivergedError
+from metazoo.fitting import Fit
 from metazoo.interfaces import EnvSpec, Method, PretrainContext
 from metazoo_emerald.config import EmeraldConfig
 from metazoo_emerald.networks import EmeraldARM
@@ -43,43 +42,20 @@ class Emerald(Method):
         return data.size
 
     def fit(self, data: TransitionDataset, ctx: PretrainContext | None = None) -> list[dict[str, float]]:
-        """Train the ARM on ``data`` for ``config.epochs`` epochs; one dict of mean losses per epoch."""
+        """Train the ARM on ``data`` for ``config.epochs`` epochs; one dict of mean losses per epoch.
+
+        The input statistics come from ``data`` first; then minibatches follow ``config.context``.
+        """
         c = self.config
         rng = np.random.default_rng(self.seed)
-        started = time.monotonic()
-        history: list[dict[str, float]] = []
-        task_label = "arm"
-        progress = ctx.progress if ctx else None
-        if progress is not None:
-            progress.start(task_label, total=c.epochs, unit="epochs")
+        self.arm.set_normalisation(torch.as_tensor(data.obs), torch.as_tensor(data.rows()))
+        fit = Fit("arm", epochs=c.epochs, diverged="EMERALD ARM loss",
+                  fix="lower method.learning_rate or method.beta", max_minutes=c.max_minutes)
         self.arm.train()
-        for epoch in range(c.epochs):
-            sums: dict[str, float] = {}
-            batches = data.batches(c.batch_size, rng, length=c.history_length, mix_tasks=c.mix_tasks)
-            n = 0
-            for batch in batches:
-                losses = self.arm.losses(batch)
-                if not torch.isfinite(losses["total"]):
-                    raise TrainingDivergedError(
-                        f"EMERALD ARM loss became {losses['total'].item()} at epoch {epoch}; lower "
-                        "method.learning_rate or method.beta"
-                    )
-                self.optimizer.zero_grad()
-                losses["total"].backward()
-                self.optimizer.step()
-                for k, v in losses.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach())
-                n += 1
-            means = {k: v / max(n, 1) for k, v in sums.items()}
-            history.append(means)
-            if ctx is not None and ctx.log is not None:
-                ctx.log({"phase": "arm", "epoch": epoch, **{f"arm/{k}": v for k, v in means.items()}})
-            if progress is not None:
-                progress.update(task_label, epoch + 1, loss=means.get("total", float("nan")))
-            if c.max_minutes and time.monotonic() - started > 60 * c.max_minutes:
-                break
-        if progress is not None:
-            progress.finish(task_label)
+        history = fit.run(self.arm.losses, self.optimizer,
+                          lambda _: data.batches(c.batch_size, rng, length=c.history_length, mix_tasks=c.mix_tasks,
+                                                 context=c.context, groups=c.context_groups),
+                          progress=ctx.progress if ctx else None, log=ctx.log if ctx else None)
         self.arm.eval().requires_grad_(False)  # frozen for policy learning
         return history
 

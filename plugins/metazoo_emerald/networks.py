@@ -71,26 +71,42 @@ class EmeraldARM(ARM):
         self.psi_skip = nn.Linear(spec.obs_dim, c.latent_dim)
         self.tau = mlp([c.latent_dim + spec.action_dim] + [c.hidden_dim] * c.tau_layers + [c.latent_dim])
         self.rho = mlp([c.latent_dim + spec.action_dim, c.reward_hidden_dim, c.reward_hidden_dim, 1])
+        # Input standardisation (set from the offline data by ``set_normalisation``; identity until then).
+        # Buffers, so checkpoints carry them to policy learning, evaluation and resumed runs.
+        for key, dim in (("obs", spec.obs_dim), ("row", spec.transition_dim)):
+            self.register_buffer(f"{key}_mean", torch.zeros(dim))
+            self.register_buffer(f"{key}_std", torch.ones(dim))
 
     @property
     def output_dim(self) -> int:
         return self.config.latent_dim
 
+    def set_normalisation(self, obs: torch.Tensor, rows: torch.Tensor) -> None:
+        """Per-coordinate mean and std of the states (psi's input) and of the [s, a, r, s'] rows (phi's)."""
+        for key, x in (("obs", obs), ("row", rows)):
+            getattr(self, f"{key}_mean").copy_(x.mean(0))
+            getattr(self, f"{key}_std").copy_(x.std(0).clamp(min=1e-6))
+
     def task_embedding(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """z for each window (B, H, D) with its validity mask (B, H); zeros for the task-agnostic ARM."""
         if not self.config.task_aware:
             return window.new_zeros(len(window), self.phi.output_dim)
-        z = self.phi(window, mask)
+        rows = (window - self.row_mean) / self.row_std * mask.unsqueeze(-1)  # padding stays zero
+        z = self.phi(rows, mask)
         return z if self.config.train_encoder else z.detach()
 
     def psi(self, obs: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        return self.psi_body(torch.cat([obs, z], dim=-1)) + self.psi_skip(obs)
+        """x = MLP([s, z]) + W s, on the standardised state."""
+        s = (obs - self.obs_mean) / self.obs_std
+        return self.psi_body(torch.cat([s, z], dim=-1)) + self.psi_skip(s)
 
     def represent(self, obs: torch.Tensor, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return self.psi(obs, self.task_embedding(window, mask))
 
     def losses(self, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The paper's loss terms; sample i is encoded under z of window ``batch["group"][i]``."""
         c = self.config
-        z = self.task_embedding(batch["window"], batch["mask"])
+        z = self.task_embedding(batch["window"], batch["mask"])[batch["group"]]
         x = self.psi(batch["obs"], z)
         x_next = self.psi(batch["next_obs"], z)
         xa = torch.cat([x, batch["actions"]], dim=-1)
