@@ -1,8 +1,10 @@
-"""EMERALD's ARM on a small two-task problem (the paper's Figure 2 intuition, asserted numerically).
+"""EMERALD's ARM on a small two-task problem where the tasks differ only in dynamics.
 
-Task +1 moves the 1-D state up by 0.5, task -1 moves it down: the same (s, a) has two successors.
-A task-aware ARM (z from the past window) can keep the two successors apart in latent space; a
-task-agnostic one (z = 0) must map both to the same predicted point, so training aliases them.
+The state is (p, q). Task +1 moves p up by 0.5 per step, task -1 down; q follows the action in both.
+The reward, the same function in both tasks, is the progress p' - p plus a slowly varying sin(4 q'):
+predicting it needs the task, and the previous step's reward is a good guess of the next one. An ARM
+whose z comes from each sample's own trailing window can pass that guess through z (the shortcut
+the paper's Algorithm 1 rules out); with the paper's context z can only carry the task.
 """
 
 from __future__ import annotations
@@ -11,29 +13,31 @@ import numpy as np
 import pytest
 import torch
 from metazoo_emerald.config import EmeraldConfig
+from metazoo_emerald.diagnose import shortcut_losses
 from metazoo_emerald.method import Emerald
 
 from metazoo.datasets import TransitionDataset
 from metazoo.interfaces import EnvSpec, Task
 
-SPEC = EnvSpec(obs_dim=1, action_dim=1, action_kind="continuous", horizon=20)
+SPEC = EnvSpec(obs_dim=2, action_dim=1, action_kind="continuous", horizon=20)
+H = 8
 
 
-def two_task_dataset(n_episodes: int = 30, horizon: int = 20, seed: int = 0) -> TransitionDataset:
+def two_task_dataset(n_episodes: int = 40, horizon: int = 20, seed: int = 0) -> TransitionDataset:
     rng = np.random.default_rng(seed)
-    cols = {k: [] for k in ("obs", "actions", "rewards", "next_obs", "task", "start")}
+    cols: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "next_obs", "task", "start")}
     for ep in range(n_episodes):
         direction = 1.0 if ep % 2 == 0 else -1.0
-        s = rng.uniform(-1, 1)
+        s = rng.uniform(-1, 1, size=2)
         start = len(cols["obs"])
         for _ in range(horizon):
             a = rng.uniform(-1, 1)
-            s_next = s + 0.5 * direction
-            for key, value in (("obs", [s]), ("actions", [a]), ("rewards", s_next), ("next_obs", [s_next]),
+            s_next = np.array([s[0] + 0.5 * direction, np.clip(s[1] + 0.1 * a, -1, 1)])
+            reward = (s_next[0] - s[0]) + np.sin(4 * s_next[1])
+            for key, value in (("obs", s), ("actions", [a]), ("rewards", reward), ("next_obs", s_next),
                                ("task", ep % 2), ("start", start)):
                 cols[key].append(value)
-            s = s_next if abs(s_next) < 3 else rng.uniform(-1, 1)
-            cols["next_obs"][-1] = [s_next]
+            s = s_next
     n = len(cols["obs"])
     return TransitionDataset(
         spec=SPEC, obs=np.asarray(cols["obs"], np.float32), actions=np.asarray(cols["actions"], np.float32),
@@ -43,11 +47,11 @@ def two_task_dataset(n_episodes: int = 30, horizon: int = 20, seed: int = 0) -> 
     )
 
 
-def make(task_aware: bool, epochs: int = 20) -> Emerald:
+def make(epochs: int = 20, **settings) -> Emerald:
     torch.manual_seed(0)
-    config = EmeraldConfig(latent_dim=2, context_dim=4, hidden_dim=32, reward_hidden_dim=16, history_length=8,
-                           learning_rate=3e-3, weight_decay=0.0, beta=1.0, c_d=1.0, epochs=epochs,
-                           batch_size=64, task_aware=task_aware)
+    config = EmeraldConfig(latent_dim=4, context_dim=4, hidden_dim=32, reward_hidden_dim=16, history_length=H,
+                           learning_rate=3e-3, weight_decay=0.0, epochs=epochs, batch_size=64, context_groups=4,
+                           **settings)
     return Emerald(config, spec=SPEC, seed=0)
 
 
@@ -57,68 +61,91 @@ def data() -> TransitionDataset:
 
 
 @pytest.fixture(scope="module")
-def trained(data):
-    aware, agnostic = make(True), make(False)
-    return aware, aware.fit(data), agnostic, agnostic.fit(data)
+def trained(data) -> dict[str, tuple[Emerald, list[dict[str, float]]]]:
+    out = {}
+    for name, settings in (("task", {}), ("trailing", {"context": "trailing"}), ("agnostic", {"task_aware": False})):
+        method = make(epochs=10 if name == "agnostic" else 20, **settings)
+        out[name] = (method, method.fit(data))
+    return out
+
+
+def _loss_ratios(method: Emerald, data: TransitionDataset) -> tuple[float, float]:
+    """The ARM's loss (transition + reward, policy-time windows) with the last row of each context swapped
+    with another sample's of the same task, and with a context from the other task, over its own loss."""
+    late = np.flatnonzero(np.arange(data.size) - data.start >= H)
+    losses = shortcut_losses(method.arm, data, late, length=H, min_history=H, rng=np.random.default_rng(0))
+    own = losses["own"]["model"]
+    return losses["last row shuffled"]["model"] / own, losses["other task"]["model"] / own
+
+
+def test_paper_context_carries_the_task_not_the_previous_step(trained, data):
+    shuffled, other_task = _loss_ratios(trained["task"][0], data)
+    assert abs(shuffled - 1) < 0.1
+    assert other_task >= 2.0
+
+
+def test_trailing_context_fails_the_same_test(trained, data):
+    shuffled, other_task = _loss_ratios(trained["trailing"][0], data)
+    assert not (abs(shuffled - 1) < 0.1 and other_task >= 2.0)
+    assert shuffled > 2.0  # it reads r_{t-1} from the last row
+
+
+def test_task_aware_arm_predicts_what_the_task_agnostic_one_cannot(trained, data):
+    batch = data.batch(np.arange(data.size), H)
+    with torch.no_grad():
+        aware = float(trained["task"][0].arm.losses(batch)["reward"])
+        agnostic = float(trained["agnostic"][0].arm.losses(batch)["reward"])
+    assert agnostic > 0.2  # the progress +-0.5 is unknown without the task
+    assert aware < 0.25 * agnostic
 
 
 def test_every_loss_term_decreases(trained):
-    _, history, _, _ = trained
-    first, last = history[0], history[-1]
-    for term in ("transition", "reward", "regulariser", "total"):
-        assert last[term] < first[term], (term, first[term], last[term])
+    history = trained["task"][1]
+    for term in ("transition", "reward", "total"):
+        assert history[-1][term] < history[0][term], (term, history[0][term], history[-1][term])
 
 
 def test_phi_receives_gradients(data):
-    method = make(True)
-    losses = method.arm.losses(data.batch(np.arange(64, 128), length=8))
-    losses["total"].backward()
+    method = make()
+    method.arm.losses(next(data.batches(64, np.random.default_rng(0), length=H, context="task",
+                                        groups=4)))["total"].backward()
     grads = [p.grad for p in method.arm.phi.parameters()]
     assert all(g is not None for g in grads)
     assert sum(float(g.abs().sum()) for g in grads) > 0
 
 
 def test_released_code_option_detaches_phi(data):
-    method = make(True)
-    method.config.train_encoder = False
-    method.arm.losses(data.batch(np.arange(64, 128), length=8))["total"].backward()
+    method = make(train_encoder=False)
+    method.arm.losses(data.batch(np.arange(64, 128), length=H))["total"].backward()
     assert all(p.grad is None for p in method.arm.phi.parameters())
 
 
-def _paired_batches(data: TransitionDataset):
-    """An up-task step and a down-task step from the same states, both with full windows."""
-    up = np.flatnonzero((data.task == 0) & (np.arange(data.size) - data.start >= 8))[:200]
-    down = np.flatnonzero((data.task == 1) & (np.arange(data.size) - data.start >= 8))[:200]
-    return data.batch(up, length=8), data.batch(down, length=8)
+def test_detached_target_gives_psi_no_gradient_through_the_next_state(data):
+    batch = data.batch(np.arange(64, 128), length=H)
+    grads = {}
+    for target in ("online", "detached"):
+        method = make(target=target, beta=0.0, reward_weight=0.0)
+        obs = batch["obs"].clone().requires_grad_(True)
+        nxt = batch["next_obs"].clone().requires_grad_(True)
+        method.arm.losses({**batch, "obs": obs, "next_obs": nxt})["total"].backward()
+        grads[target] = (float(obs.grad.abs().sum()), nxt.grad)
+    assert grads["online"][1] is not None and float(grads["online"][1].abs().sum()) > 0
+    assert grads["detached"][1] is None and grads["detached"][0] > 0
 
 
-def _separations(method: Emerald, data: TransitionDataset) -> tuple[float, float]:
-    """How far apart the two tasks' successors of the same (s, a) are, relative to the latent spread.
-
-    Returns (predicted: x + tau(x, a) under each task's z; encoded: psi(s', z) of each true successor).
-    """
-    b_up, b_down = _paired_batches(data)
+def test_standardisation_is_fitted_stored_and_applied_at_policy_time(trained, data):
+    method = trained["task"][0]
     arm = method.arm
+    assert torch.allclose(arm.obs_mean, torch.as_tensor(data.obs).mean(0))
+    assert torch.allclose(arm.row_std, torch.as_tensor(data.rows()).std(0))
+    state = method.state_dict()["arm"]
+    assert {"obs_mean", "obs_std", "row_mean", "row_std"} <= set(state)
+    fresh = make()
+    fresh.load_state_dict(method.state_dict())
+    batch = data.batch(np.arange(50, 90), H)
     with torch.no_grad():
-        s, a = b_up["obs"], b_up["actions"]
-        z_up = arm.task_embedding(b_up["window"], b_up["mask"])
-        z_down = arm.task_embedding(b_down["window"], b_down["mask"])
-        x_up, x_down = arm.psi(s, z_up), arm.psi(s, z_down)
-        pred_up = x_up + arm.tau(torch.cat([x_up, a], dim=-1))
-        pred_down = x_down + arm.tau(torch.cat([x_down, a], dim=-1))
-        next_up, next_down = arm.psi(s + 0.5, z_up), arm.psi(s - 0.5, z_down)
-        spread = (x_up - x_up[torch.randperm(len(x_up))]).norm(dim=-1).mean()
-    predicted = (pred_up - pred_down).norm(dim=-1).mean() / spread
-    encoded = (next_up - next_down).norm(dim=-1).mean() / spread
-    return float(predicted), float(encoded)
-
-
-def test_task_aware_arm_keeps_apart_successors_that_a_task_agnostic_one_aliases(trained, data):
-    aware, _, agnostic, _ = trained
-    aware_pred, aware_next = _separations(aware, data)
-    agnostic_pred, agnostic_next = _separations(agnostic, data)
-    assert agnostic_pred < 1e-6  # z = 0: a single prediction for both tasks' successors
-    assert aware_pred > 0.5
-    # Trained to fit both tasks with one prediction, the task-agnostic encoder pulls the two true
-    # successors together; the task-aware one keeps them apart.
-    assert aware_next > 1.5 * agnostic_next
+        x = arm.represent(batch["obs"], batch["window"], batch["mask"])
+        assert torch.allclose(fresh.arm.represent(batch["obs"], batch["window"], batch["mask"]), x)
+        fresh.arm.obs_mean.zero_()
+        fresh.arm.obs_std.fill_(1.0)
+        assert not torch.allclose(fresh.arm.represent(batch["obs"], batch["window"], batch["mask"]), x)

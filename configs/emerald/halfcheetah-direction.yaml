@@ -16,4 +16,6 @@ presets:
     method: {offline_steps: 200000, epochs: 300}
     agent: {learning_rate: 0.0001, gamma: 0.95}
   cpu:
-    method: {offline_steps: 5000, epochs: 20}
+    # 20 epochs over 5k transitions are ~400 ARM updates: at the table's 1e-4 the ARM stays under-trained
+    # (as on Pendulum and CartPole), so the cpu preset uses 10x, like theirs.
+    method: {offline_steps: 5000, epochs: 20, learning_rate: 0.001}

@@ -47,6 +47,9 @@ class EmeraldConfig(ComponentConfig):
         "pass r_{t-1} and s_t through z; kept as an ablation). Policy time always uses the trailing window.")
     context_groups: int = Field(8, gt=0, description="Task groups per ARM minibatch with context 'task', each "
                                 "of batch_size // context_groups samples sharing one z (the paper: 1).")
+    target: Literal["online", "detached"] = Field(
+        "online", description="psi(s', z) in the transition loss: 'online' gets gradients (paper); 'detached' "
+        "stops them, so the transition loss cannot be met by shrinking x (as in self-predictive methods).")
     mix_tasks: bool = Field(True, description="Batches (or task groups) come in shuffled task order (True) or "
                             "walk tasks one after another (False, the released code).")
     episodes_per_trial: int = Field(1, gt=0, description="Episodes per task trial; phi's history resets "

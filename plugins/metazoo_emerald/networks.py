@@ -109,6 +109,8 @@ class EmeraldARM(ARM):
         z = self.task_embedding(batch["window"], batch["mask"])[batch["group"]]
         x = self.psi(batch["obs"], z)
         x_next = self.psi(batch["next_obs"], z)
+        if c.target == "detached":
+            x_next = x_next.detach()
         xa = torch.cat([x, batch["actions"]], dim=-1)
         transition = ((x_next - (x + self.tau(xa))) ** 2).sum(dim=-1).mean()
         reward = ((batch["rewards"].reshape(-1) - self.rho(xa).reshape(-1)) ** 2).mean()
