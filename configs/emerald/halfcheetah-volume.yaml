@@ -8,6 +8,10 @@ method:
   learning_rate: 0.0001
   weight_decay: 0.00001
   beta: 0.01
+  # With psi(s') trained by the transition loss, x collapses here (pair spread 0.9, regulariser 0.90 of its
+  # ceiling 1, cpu preset); a stop-gradient on the target keeps it spread (13.4) and lifts z's task SNR from
+  # 0.52 to 2.2 (docs/methods/emerald.md). --set method.target=online restores the paper's form.
+  target: detached
   offline_tasks: 5
   batch_size: 256
 presets:
