@@ -7,8 +7,8 @@ for every method: minibatch steps, the NaN check, per-epoch mean losses, progres
 time limit and early stopping. ``train_epoch`` is the inner step on its own, for models trained in
 short bursts during policy learning (one "epoch" per call).
 
-    fit = Fit("arm", epochs=30, diverged="EMERALD ARM loss", fix="lower method.learning_rate")
-    history = fit.run(arm.losses, optimizer, lambda epoch: data.batches(256, rng), progress=p, log=log)
+    fit = Fit("arm", epochs=30, diverged="ARM loss", fix="lower method.learning_rate")
+    history = fit.run(arm.losses, optimizer, lambda epoch: data.batches(256, rng, length=8), progress=p, log=log)
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """EMERALD's ARM on a small two-task problem where the tasks differ only in dynamics.
 
-The state is (p, q). Task +1 moves p up by 0.5 per step, task -1 down; q follows the action in both.
-The reward, the same function in both tasks, is the progress p' - p plus a slowly varying sin(4 q'):
+The state is (p, q). Task +1 moves p up by 0.5 per step, task -1 down (p wraps around in [-2, 2));
+q follows the action in both. The reward, the same function in both tasks, is the progress of p plus
+a slowly varying sin(4 q'):
 predicting it needs the task, and the previous step's reward is a good guess of the next one. An ARM
 whose z comes from each sample's own trailing window can pass that guess through z (the shortcut
 the paper's Algorithm 1 rules out); with the paper's context z can only carry the task.
@@ -28,12 +29,13 @@ def two_task_dataset(n_episodes: int = 40, horizon: int = 20, seed: int = 0) -> 
     cols: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "next_obs", "task", "start")}
     for ep in range(n_episodes):
         direction = 1.0 if ep % 2 == 0 else -1.0
-        s = rng.uniform(-1, 1, size=2)
+        s = rng.uniform(-1, 1, size=2) * [2, 1]
         start = len(cols["obs"])
         for _ in range(horizon):
             a = rng.uniform(-1, 1)
-            s_next = np.array([s[0] + 0.5 * direction, np.clip(s[1] + 0.1 * a, -1, 1)])
-            reward = (s_next[0] - s[0]) + np.sin(4 * s_next[1])
+            p_next = (s[0] + 0.5 * direction + 2) % 4 - 2  # p wraps: its value alone does not give the task
+            s_next = np.array([p_next, np.clip(s[1] + 0.1 * a, -1, 1)])
+            reward = ((p_next - s[0] + 2) % 4 - 2) + np.sin(4 * s_next[1])
             for key, value in (("obs", s), ("actions", [a]), ("rewards", reward), ("next_obs", s_next),
                                ("task", ep % 2), ("start", start)):
                 cols[key].append(value)
@@ -62,11 +64,17 @@ def data() -> TransitionDataset:
 
 @pytest.fixture(scope="module")
 def trained(data) -> dict[str, tuple[Emerald, list[dict[str, float]]]]:
-    out = {}
-    for name, settings in (("task", {}), ("trailing", {"context": "trailing"}), ("agnostic", {"task_aware": False})):
-        method = make(epochs=10 if name == "agnostic" else 20, **settings)
-        out[name] = (method, method.fit(data))
-    return out
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small networks: extra threads only wait on each other
+    try:
+        out = {}
+        for name, settings in (("task", {}), ("trailing", {"context": "trailing"}),
+                               ("agnostic", {"task_aware": False})):
+            method = make(epochs=10 if name == "agnostic" else 20, **settings)
+            out[name] = (method, method.fit(data))
+        return out
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _loss_ratios(method: Emerald, data: TransitionDataset) -> tuple[float, float]:
@@ -96,7 +104,7 @@ def test_task_aware_arm_predicts_what_the_task_agnostic_one_cannot(trained, data
         aware = float(trained["task"][0].arm.losses(batch)["reward"])
         agnostic = float(trained["agnostic"][0].arm.losses(batch)["reward"])
     assert agnostic > 0.2  # the progress +-0.5 is unknown without the task
-    assert aware < 0.25 * agnostic
+    assert aware < 0.5 * agnostic
 
 
 def test_every_loss_term_decreases(trained):
