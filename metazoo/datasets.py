@@ -77,7 +77,7 @@ class TransitionDataset:
         ``context="trailing"``: each sample with its own trailing window; batches shuffled across tasks, or
         task after task when not ``mix_tasks``. ``context="task"`` (the paper's Algorithm 1): each batch
         holds ``groups`` groups of ``batch_size // groups`` samples of one task, and each group shares one
-        window (``context_windows``) that neither contains nor immediately precedes any of its samples.
+        window (see ``context_anchors``) that neither contains nor immediately precedes any of its samples.
         """
         rows = self.rows()
         if context == "trailing":
