@@ -337,6 +337,7 @@ class Method(Component):
 
     Protocol::
 
+        Method.check_tasks(sets)                       # before a run exists: refuse unusable task sets
         method = Method(config, spec=spec, seed=0)
         used = method.pretrain(ctx)                    # offline transitions consumed (0 if none)
         venv = method.wrap_env(venv, training=True)    # the observation pipeline
@@ -353,6 +354,10 @@ class Method(Component):
         self.config = config
         self.spec = spec
         self.seed = seed
+
+    @classmethod
+    def check_tasks(cls, sets: TaskSets) -> None:
+        """Raise a ConfigError if this method cannot run on ``sets``; called before a run folder is made."""
 
     @property
     def episodes_per_trial(self) -> int:

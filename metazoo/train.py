@@ -154,6 +154,7 @@ class Trainer:
         check_budget(exp)
         if sets is None:
             sets = exp.family_cls(exp.family, seed=exp.settings.seed).task_sets()
+        exp.method_cls.check_tasks(sets)
         run = RunDir.create(path, to_yaml(exp.to_dict()), provenance(exp, sets))
         run.lock()
         return cls._locked(run, lambda: cls(exp, run, progress, sets))

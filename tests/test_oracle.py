@@ -89,3 +89,15 @@ def test_the_range_is_saved_with_the_method_and_needed_before_wrapping():
                        training=False)
     fresh.load_state_dict(trained.state_dict())
     assert fresh.scale == trained.scale == TaskScale(("goal_x", "goal_y"), (-1.0, 0.0), (1.0, 1.0))
+
+
+def test_a_refused_family_leaves_no_run_folder(tmp_path):
+    from metazoo.experiment import resolve
+    from metazoo.train import Trainer
+
+    meta = TaskDistribution(name="door-open-v3", tasks=(
+        Task.of("metaworld-ml1-door-open", env="door-open-v3", split="train", goal=0, seed=0),))
+    exp = resolve(method="oracle", agent="sac", family="point-goal")
+    with pytest.raises(IncompatibleError, match="numeric task parameters"):
+        Trainer.start(exp, tmp_path / "run", sets={"train": (meta,)})
+    assert not (tmp_path / "run").exists()

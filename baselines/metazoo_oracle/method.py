@@ -16,7 +16,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.errors import ConfigError, IncompatibleError
-from metazoo.interfaces import EnvSpec, Method, PretrainContext, Task
+from metazoo.interfaces import EnvSpec, Method, PretrainContext, Task, TaskSets
 from metazoo_oracle.config import OracleConfig
 
 
@@ -117,6 +117,11 @@ class Oracle(Method):
     def __init__(self, config: OracleConfig, *, spec: EnvSpec, seed: int = 0) -> None:
         super().__init__(config, spec=spec, seed=seed)
         self.scale: TaskScale | None = None
+
+    @classmethod
+    def check_tasks(cls, sets: TaskSets) -> None:
+        for dists in sets.values():
+            TaskScale.of(t for d in dists for t in d.tasks)
 
     def pretrain(self, ctx: PretrainContext) -> int:
         self.scale = TaskScale.of(t for d in ctx.train_tasks for t in d.tasks)
