@@ -251,3 +251,31 @@ def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> di
     results = smoke_train(tmp_path / "r", method, agent, family, *extra)
     assert results["env_steps"]["total"] >= 400
     return results
+
+
+def test_sac_buffer_beliefs_never_reach_across_pos_after_the_ring_wraps(pendulum):
+    sampler, spec = pendulum
+    torch.manual_seed(3)
+    method = VariBAD(SMALL, spec=spec, seed=0)
+    venv = _training_env(method, sampler, seed=1)
+    kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["algo_kwargs"]
+    size, total = 64, 150  # one trial, wrapped: position pos holds step total - size
+    buffer = BeliefReplayBuffer(size, venv.observation_space, venv.action_space, "cpu", n_envs=2,
+                                **kwargs["replay_buffer_kwargs"])
+    buffer.encoder = method.vae.encoder
+    rng = np.random.default_rng(1)
+    obs = venv.reset()
+    for _ in range(total):
+        action = rng.uniform(-1, 1, size=(2, 1)).astype(np.float32)
+        new_obs, reward, done, infos = venv.step(2 * action)
+        buffer.add(obs, new_obs, action, reward, done, infos)
+        obs = new_obs
+    assert buffer.full and buffer.pos == total % size
+    for offset in (0, 8):  # the oldest stored transition, and one 8 steps after it
+        at, env = np.array([(buffer.pos + offset) % size]), np.array([1])
+        before, after = buffer.beliefs(at, env)
+        rows, _ = buffer._windows(at, env, np.array([offset + 1]))  # the stored part of the trial only
+        with torch.no_grad():
+            direct = method.vae.encoder.flat_beliefs(torch.as_tensor(rows))[0].numpy()
+        assert np.allclose(after[0], direct[offset + 1], atol=1e-5)
+        assert np.allclose(before[0], direct[offset], atol=1e-5)

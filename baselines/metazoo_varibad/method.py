@@ -192,7 +192,8 @@ class BeliefReplayBuffer(WindowReplayBuffer):
         if self.encoder is None:
             raise RuntimeError("BeliefReplayBuffer has no encoder; VariBAD's VAECallback sets it at learn()")
         version = int(self.encoder.version)
-        count = self.window_count[pos, env].astype(np.int64)
+        # A trial prefix never crosses ``pos`` once the ring has wrapped: its overwritten start drops out.
+        count = np.minimum(self.window_count[pos, env].astype(np.int64), self._stored_before(pos))
         stale = self.cache_version[pos, env] != version
         if stale.any():
             self._refresh(pos[stale], env[stale], count[stale], version)
