@@ -86,7 +86,8 @@ def _write_run(root: Path, method: str, seed: int, test: float) -> None:
     regime = {"mean": test, "std": 0.0, "envs": {"test": {"mean": test}}}
     (path / "results.json").write_text(json.dumps({
         "method": method, "agent": "sac", "family": "point-goal", "preset": "cpu", "seed": seed,
-        "metric": "return", "regimes": {"train": regime, "test": regime}}))
+        "metric": "return", "env_steps": {"total": 100, "policy": 100, "offline": 0},
+        "regimes": {"train": regime, "test": regime}}))
 
 
 def test_paper_table_adds_gap_columns_only_for_families_with_an_oracle(tmp_path):
