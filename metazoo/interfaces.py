@@ -294,7 +294,10 @@ class Agent(Component):
 
     @abstractmethod
     def learn(self, steps: int, callbacks: Sequence[BaseCallback] = ()) -> None:
-        """Learn for ``steps`` more environment steps."""
+        """Learn for ``steps`` more environment steps, rounded down to a multiple of the env count, never more.
+
+        Stopping at the budget is what gives every method the same number of transitions.
+        """
 
     @abstractmethod
     def predict(

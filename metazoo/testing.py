@@ -465,9 +465,10 @@ def check_agent(agent_cls: type[Agent], config: ComponentConfig | None = None, *
     for kind in kinds:
         agent = agent_cls(config, fake_vec_env(kind, n_envs=n_envs), seed=0)
         agent.learn(steps)
-        if agent.num_timesteps < steps:
+        if not steps - steps % n_envs <= agent.num_timesteps <= steps:
             _fail(c, agent_cls, f"num_timesteps is {agent.num_timesteps} after learn({steps}) ({kind} actions)",
-                  "learn must run the steps it is asked for and count them in num_timesteps")
+                  f"learn must run the steps it is asked for, rounded down to a multiple of n_envs={n_envs}, "
+                  "never more (every method gets the same budget), and count them in num_timesteps")
         probe = fake_vec_env(kind, n_envs=n_envs, seed=7)
         actions, _ = agent.predict(probe.reset(), deterministic=True)
         space = probe.action_space

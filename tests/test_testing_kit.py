@@ -345,10 +345,18 @@ class Lazy(PPOAgent):
         super().learn(steps // 4, callbacks)
 
 
+class Overshooting(PPOAgent):
+    """Learns twice what it is asked, past the budget."""
+
+    def learn(self, steps, callbacks=()):
+        super().learn(2 * steps, callbacks)
+
+
 @pytest.mark.parametrize(("agent_cls", "message"), [
     (CannotLoad, "after load\\(\\), num_timesteps is 0, not the saved 64"),
     (CountOnly, "after load\\(\\), predict\\(\\) differs from the saved agent's; save\\(\\) must write the weights"),
     (Lazy, "num_timesteps is 16 after learn\\(64\\)"),
+    (Overshooting, "num_timesteps is 128 after learn\\(64\\)"),
 ])
 def test_check_agent_catches(agent_cls, message):
     with pytest.raises(ContractError, match=rf"check_agent\({agent_cls.__name__}\): {message}"):
