@@ -166,15 +166,22 @@ def test_cpu_preset_gives_the_vae_hundreds_of_updates():
             assert 500 <= updates <= 2000, (method, family, updates)
 
 
-def test_sac_buffer_reencodes_beliefs_with_the_current_encoder(pendulum):
+def _sac_buffer(pendulum, size: int):
+    """A VariBAD method, its two-env training env and an empty SAC belief buffer of ``size`` transitions."""
     sampler, spec = pendulum
     torch.manual_seed(3)
     method = VariBAD(SMALL, spec=spec, seed=0)
     venv = _training_env(method, sampler, seed=1)
     kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["algo_kwargs"]
-    buffer = BeliefReplayBuffer(1000, venv.observation_space, venv.action_space, "cpu", n_envs=2,
+    buffer = BeliefReplayBuffer(size, venv.observation_space, venv.action_space, "cpu", n_envs=2,
                                 **kwargs["replay_buffer_kwargs"])
     buffer.encoder = method.vae.encoder
+    return method, venv, buffer
+
+
+def test_sac_buffer_reencodes_beliefs_with_the_current_encoder(pendulum):
+    spec = pendulum[1]
+    method, venv, buffer = _sac_buffer(pendulum, 1000)
     rng = np.random.default_rng(1)
     obs, seen, seen_next = venv.reset(), [], []
     for _ in range(230):  # crosses an episode boundary inside the trial
@@ -254,15 +261,8 @@ def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> di
 
 
 def test_sac_buffer_beliefs_never_reach_across_pos_after_the_ring_wraps(pendulum):
-    sampler, spec = pendulum
-    torch.manual_seed(3)
-    method = VariBAD(SMALL, spec=spec, seed=0)
-    venv = _training_env(method, sampler, seed=1)
-    kwargs = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))["algo_kwargs"]
     size, total = 64, 150  # one trial, wrapped: position pos holds step total - size
-    buffer = BeliefReplayBuffer(size, venv.observation_space, venv.action_space, "cpu", n_envs=2,
-                                **kwargs["replay_buffer_kwargs"])
-    buffer.encoder = method.vae.encoder
+    method, venv, buffer = _sac_buffer(pendulum, size)
     rng = np.random.default_rng(1)
     obs = venv.reset()
     for _ in range(total):
