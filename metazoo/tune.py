@@ -23,6 +23,7 @@ import csv
 import itertools
 import math
 import multiprocessing
+import re
 import shutil
 import sys
 import time
@@ -177,8 +178,13 @@ def make_storage(url: str, heartbeat: int) -> Any:
         raise ConfigError(f"--storage {url.split('://')[0]}://...: driver missing ({exc}); for PostgreSQL "
                           "`pip install metazoo[postgres]`") from None
     except Exception as exc:  # SQLAlchemy's connection and URL errors
-        raise ConfigError(f"--storage {url.split('@')[-1]}: cannot open it ({type(exc).__name__}: "
+        raise ConfigError(f"--storage {_without_password(url)}: cannot open it ({type(exc).__name__}: "
                           f"{str(exc).splitlines()[0]}); check the URL and that the server runs") from None
+
+
+def _without_password(url: str) -> str:
+    """``url`` as it may be printed: scheme, user, host and database kept, the password masked."""
+    return re.sub(r"(://[^:/@]*:)[^@]*@", r"\1***@", url)
 
 
 def _rdb_storage(url: str, engine: dict[str, Any], heartbeat: int, attempts: int = 5) -> optuna.storages.RDBStorage:
