@@ -116,7 +116,7 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
         raise MetazooError(f"diagnose reads EMERALD ARMs, not {type(arm).__name__}; pass an EMERALD run")
     rng = np.random.default_rng(seed)
     length = arm.config.history_length
-    min_history = min(min_history, length)
+    min_history = min(min_history, length // 2)  # short episodes (point-goal: 20 steps) keep samples
     all_rows = data.batch(np.arange(data.size), length)
     x = arm.represent(all_rows["obs"], all_rows["window"], all_rows["mask"]).numpy()
     late = _with_history(data, min_history)
