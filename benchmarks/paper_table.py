@@ -75,8 +75,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
-    """A row's cells of one regime: mean ± std, then (with an oracle row) gap closed and p against plain."""
-    shown = [f"{scale * entry.mean:.1f} ± {scale * entry.std:.1f}" if entry else ""]
+    """A row's cells of one regime: mean ± std (the mean alone for one seed), then (with an oracle row) gap closed and p against plain."""
+    shown = [""]
+    if entry:  # one seed has no spread to show
+        shown = [f"{scale * entry.mean:.1f}" + (f" ± {scale * entry.std:.1f}" if entry.n > 1 else "")]
     if gapped:
         shown += ["" if entry is None or math.isnan(entry.gap) else f"{entry.gap:.0f}%",
                   "" if entry is None or math.isnan(entry.p_plain) else f"{entry.p_plain:.2g}"]

@@ -256,7 +256,9 @@ def _fmt(value: float, metric: str) -> str:
 
 
 def _cell_text(e: Entry, common_n: int | None, spread: str) -> str:
-    text = f"{_fmt(e.mean, e.metric)} ± {_fmt(e.sem if spread == 'sem' else e.std, e.metric)}"
+    text = _fmt(e.mean, e.metric)
+    if e.n > 1:  # one seed has no spread to show
+        text += f" ± {_fmt(e.sem if spread == 'sem' else e.std, e.metric)}"
     if common_n is None:
         text += f" (n={e.n})"
     return f"**{text}**" if e.bold else text

@@ -104,3 +104,13 @@ def test_paper_table_adds_gap_columns_only_for_families_with_an_oracle(tmp_path)
     for seed in range(2):
         _write_run(tmp_path / "without", "none", seed, -15.0 + seed)
     assert "gap closed" not in paper_table.table([str(tmp_path / "without")], "point-goal", "test")
+
+
+def test_a_single_seed_shows_its_mean_without_a_spread(tmp_path):
+    _write_run(tmp_path, "none", 0, -15.0)
+    _write_run(tmp_path, "none", 1, -13.0)
+    _write_run(tmp_path, "pearl", 0, -10.0)
+    text = _paper_table().table([str(tmp_path)], "point-goal", "test")
+    assert "| SAC | -14.0 ± 1.4 |" in text
+    assert "| pearl (SAC) | -10.0 | 1 | — |" in text
+    assert "| pearl (SAC) | -10.0 (n=1) |" in markdown_table([entry("none", [-16.0, -14.0]), entry("pearl", [-10.0])])
