@@ -1,9 +1,13 @@
 """What a trained EMERALD ARM gives the policy: state information in x, task information in z.
 
     python -m metazoo_emerald.diagnose RUN [RUN ...] [--tasks 8] [--steps 4000] [--min-history 50]
+    python -m metazoo_emerald.diagnose --fit [--family pendulum] [--preset cpu] [--seeds 0 1 2]
+        [--set method.epochs=100 ...] [--agnostic]
 
-For each run directory (its latest checkpoint), on fresh random-policy data from its training tasks,
-every sample paired with its own trailing window as at policy time (Algorithm 3):
+For each run directory (its latest checkpoint), or with ``--fit`` for an ARM fitted here alone (the
+method's own pretraining: random-policy data on the preset's offline tasks, then the ARM fit; no
+policy), on fresh random-policy data from the training tasks, every sample paired with its own
+trailing window as at policy time (Algorithm 3):
 
 - ``R2(s | x)``: the share of each state coordinate a linear read-out of x recovers (1: nothing lost);
 - ``x spread``: the mean squared distance between the x of two random samples (the regulariser's
@@ -15,15 +19,22 @@ every sample paired with its own trailing window as at policy time (Algorithm 3)
   when only its last row is swapped with another sample's of the same task; when the window comes
   from another time of the same task; and when it comes from another task. A task-level z ignores the
   first two changes and suffers from the last; a z that copies the previous step (s_t, r_{t-1})
-  suffers from the first.
+  suffers from the first;
+- ``task probe``: how well z predicts each numeric task parameter (e.g. Pendulum's mass and length),
+  an affine and a quadratic read-out of z fitted on all tasks but one and scored on the one left out;
+- ``linear task signal``: what the data offers z at all, the mean squared residual of the
+  standardised next state from a pooled affine model of (s, a) against per-task affine models (the
+  smaller the gap, the less knowing the task can lower the transition loss).
 
-Then one verdict line.
+Then one verdict line. ``--fit`` also prints the ARM's CPU time and updates, and with ``--agnostic``
+the held-out model loss of a task-agnostic ARM (z = 0) fitted the same way: the loss z saves.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,8 +42,12 @@ import numpy as np
 import torch
 
 from metazoo.datasets import TransitionDataset, collect_random
+from metazoo.envs import spec_of
 from metazoo.errors import MetazooError, RunDirError
-from metazoo.interfaces import ARM
+from metazoo.experiment import resolve
+from metazoo.interfaces import ARM, EnvSpec, PretrainContext, TaskDistribution, TaskSampler
+from metazoo.train import seed_everything
+from metazoo_emerald.method import Emerald
 from metazoo_emerald.networks import EmeraldARM
 
 CONTEXTS = ("own", "last row shuffled", "same task, other time", "other task")
@@ -52,6 +67,59 @@ def task_snr(z: np.ndarray, task: np.ndarray) -> float:
     means = np.stack([z[task == t].mean(0) for t in tasks])
     within = np.mean([z[task == t].std(0).mean() for t in tasks])
     return float(means.std(0).mean() / within) if within > 0 else float("nan")
+
+
+def _ridge_fit_predict(train: np.ndarray, target: np.ndarray, test: np.ndarray, alpha: float = 1e-3) -> np.ndarray:
+    """Ridge regression (intercept unpenalised) fitted on ``train``, predicting ``test``."""
+    mean, std = train.mean(0), train.std(0) + 1e-8
+    a, b = (train - mean) / std, (test - mean) / std
+    coef = np.linalg.solve(a.T @ a + alpha * len(a) * np.eye(a.shape[1]), a.T @ (target - target.mean()))
+    return b @ coef + target.mean()
+
+
+def _quadratic(z: np.ndarray) -> np.ndarray:
+    i, j = np.triu_indices(z.shape[1])
+    return np.c_[z, z[:, i] * z[:, j]]
+
+
+def task_probe(z: np.ndarray, task: np.ndarray, values: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Leave-one-task-out R^2 of each task parameter (``values[name][task id]``) from z, affine and quadratic.
+
+    Scored on tasks the read-out never saw, so it measures whether z encodes the parameter, not whether
+    it merely separates the tasks it was fitted on.
+    """
+    tasks = np.unique(task)
+    out = {}
+    for name, per_task in values.items():
+        y = per_task[task].astype(float)
+        out[name] = {}
+        for kind, features in (("linear", z), ("quadratic", _quadratic(z))):
+            pred = np.empty_like(y)
+            for t in tasks:
+                held = task == t
+                pred[held] = _ridge_fit_predict(features[~held], y[~held], features[held])
+            out[name][kind] = float(1 - ((pred - y) ** 2).sum() / max(((y - y.mean()) ** 2).sum(), 1e-12))
+    return out
+
+
+def linear_task_signal(data: TransitionDataset) -> dict[str, float]:
+    """Mean squared residual (summed over coordinates) of the standardised next state from an affine model
+    of (s, a): one model for all tasks (``pooled``) and one per task (``per_task``)."""
+    inputs = np.c_[data.obs, np.asarray(data.actions, dtype=float).reshape(data.size, -1), np.ones(data.size)]
+    target = (data.next_obs - data.next_obs.mean(0)) / (data.next_obs.std(0) + 1e-8)
+
+    def residual(rows: np.ndarray) -> float:
+        coef, *_ = np.linalg.lstsq(inputs[rows], target[rows], rcond=None)
+        return float(((inputs[rows] @ coef - target[rows]) ** 2).sum())
+
+    per_task = sum(residual(np.flatnonzero(data.task == t)) for t in np.unique(data.task))
+    return {"pooled": residual(np.arange(data.size)) / data.size, "per_task": per_task / data.size}
+
+
+def task_values(data: TransitionDataset) -> dict[str, np.ndarray]:
+    """The numeric parameters of ``data.tasks``, one array per name indexed by task id."""
+    names = [k for k, v in data.tasks[0].params if isinstance(v, int | float) and not isinstance(v, bool)]
+    return {k: np.array([float(t.values[k]) for t in data.tasks]) for k in names} if data.tasks else {}
 
 
 def pair_spread(x: np.ndarray, rng: np.random.Generator) -> float:
@@ -122,11 +190,14 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
     late = _with_history(data, min_history)
     z = arm.task_embedding(all_rows["window"][late], all_rows["mask"][late]).numpy()
     index = rng.choice(late, size=min(samples, len(late)), replace=False)
+    aware = arm.config.task_aware
     return {
         "latent": arm.output_dim,
         "r2": state_r2(x, data.obs).tolist(),
         "x_spread": pair_spread(x, rng),
-        "snr": task_snr(z, data.task[late]) if arm.config.task_aware else float("nan"),
+        "snr": task_snr(z, data.task[late]) if aware else float("nan"),
+        "probe": task_probe(z, data.task[late], task_values(data)) if aware else {},
+        "signal": linear_task_signal(data),
         "losses": shortcut_losses(arm, data, index, length=length, min_history=min_history, rng=rng),
     }
 
@@ -160,11 +231,47 @@ def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: i
     trainer = Trainer.resume(path, Progress(enabled=False))
     if not trainer.load_latest():
         raise RunDirError(f"{path} has no checkpoint yet; diagnose a run after its first checkpoint")
-    pool = [t for d in trainer.sets["train"] for t in d.tasks]
-    chosen = [pool[i] for i in np.random.default_rng(seed).choice(len(pool), size=min(tasks, len(pool)),
-                                                                    replace=False)]
-    data = collect_random(trainer.sampler, chosen, steps, trainer.spec, seed=seed)
+    data = fresh_data(trainer.sampler, trainer.sets["train"], trainer.spec, tasks=tasks, steps=steps, seed=seed)
     return {"run": path, **diagnose_arm(trainer.method.arm, data, min_history=min_history, seed=seed)}
+
+
+def fresh_data(sampler: TaskSampler, train: Sequence[TaskDistribution], spec: EnvSpec, *, tasks: int, steps: int,
+               seed: int) -> TransitionDataset:
+    """``steps`` random-policy transitions on ``tasks`` training tasks drawn with ``seed``."""
+    pool = [t for d in train for t in d.tasks]
+    chosen = np.random.default_rng(seed).choice(len(pool), size=min(tasks, len(pool)), replace=False)
+    return collect_random(sampler, [pool[i] for i in chosen], steps, spec, seed=seed)
+
+
+def fit_arm(*, family: str, preset: str, seed: int, overrides: Sequence[str]) -> tuple[Emerald, dict[str, Any]]:
+    """EMERALD's own pretraining alone (offline data, ARM fit) for ``family`` / ``preset``; its cost."""
+    exp = resolve(method="emerald", agent="sac", family=family, preset=preset, seed=seed, overrides=list(overrides))
+    seed_everything(seed, exp.settings.torch_threads)
+    sampler = exp.family_cls(exp.family, seed=seed)
+    spec = spec_of(sampler, exp.action_kind)
+    method = exp.method_cls(exp.method, spec=spec, seed=seed)
+    if not isinstance(method, Emerald):
+        raise MetazooError(f"--fit fits EMERALD's ARM, not {type(method).__name__}")
+    started = time.process_time()
+    offline = method.pretrain(PretrainContext(sampler, sampler.task_sets()["train"],
+                                              budget=exp.settings.total_steps, seed=seed))
+    return method, {"offline_steps": offline, "updates": method.updates, "cpu_s": time.process_time() - started,
+                    "sampler": sampler, "spec": spec}
+
+
+def diagnose_fit(*, family: str, preset: str, seed: int, overrides: Sequence[str], agnostic: bool, tasks: int,
+                 steps: int, min_history: int, data_seed: int) -> dict[str, Any]:
+    """Fit an ARM alone (see ``fit_arm``) and diagnose it; with ``agnostic``, also the z = 0 ARM's loss."""
+    method, cost = fit_arm(family=family, preset=preset, seed=seed, overrides=overrides)
+    sampler, spec = cost.pop("sampler"), cost.pop("spec")
+    data = fresh_data(sampler, sampler.task_sets()["train"], spec, tasks=tasks, steps=steps, seed=data_seed)
+    report = {"run": f"ARM fit {family} {preset} seed {seed} {' '.join(overrides)}".rstrip(), **cost,
+              **diagnose_arm(method.arm, data, min_history=min_history, seed=data_seed)}
+    if agnostic:
+        blind, _ = fit_arm(family=family, preset=preset, seed=seed, overrides=[*overrides, "method.task_aware=false"])
+        report["agnostic_loss"] = diagnose_arm(blind.arm, data, min_history=min_history, seed=data_seed)[
+            "losses"]["own"]["model"]
+    return report
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -175,22 +282,49 @@ def format_report(report: dict[str, Any]) -> str:
              f"  z task SNR: {report['snr']:.3f}",
              "  shortcut test (transition / reward loss by context):"]
     lines += [f"    {name:<22} {v['transition']:.4g} / {v['reward']:.4g}" for name, v in report["losses"].items()]
+    lines += [f"  task probe, {name} from z (held-out task R2): linear {v['linear']:.3f}, "
+              f"quadratic {v['quadratic']:.3f}" for name, v in report["probe"].items()]
+    signal = report["signal"]
+    lines.append(f"  linear task signal (next-state residual): pooled {signal['pooled']:.4g}, "
+                 f"per task {signal['per_task']:.4g}")
+    if "cpu_s" in report:
+        lines.append(f"  ARM fit: {report['offline_steps']} offline steps, {report['updates']} updates, "
+                     f"{report['cpu_s']:.0f} CPU s")
+    if "agnostic_loss" in report:
+        own = report["losses"]["own"]["model"]
+        lines.append(f"  model loss: task-aware {own:.4g}, task-agnostic (z = 0) {report['agnostic_loss']:.4g} "
+                     f"(gap {report['agnostic_loss'] - own:+.4g})")
     return "\n".join(lines + ["  " + verdict(report)])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m metazoo_emerald.diagnose", description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", help="EMERALD run directories")
+    parser.add_argument("runs", nargs="*", help="EMERALD run directories")
+    parser.add_argument("--fit", action="store_true", help="fit an ARM alone here instead of reading runs")
+    parser.add_argument("--family", default="pendulum", help="with --fit: the task family")
+    parser.add_argument("--preset", default="cpu", help="with --fit: the preset")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="with --fit: one fit per seed")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="with --fit: a config override, e.g. method.epochs=100 (repeatable)")
+    parser.add_argument("--agnostic", action="store_true",
+                        help="with --fit: also fit the task-agnostic ARM and print the loss z saves")
     parser.add_argument("--tasks", type=int, default=8, help="training tasks to collect fresh data on")
     parser.add_argument("--steps", type=int, default=4000, help="random-policy transitions to collect")
     parser.add_argument("--min-history", type=int, default=50, help="shortest history a z is measured on")
     parser.add_argument("--seed", type=int, default=123, help="seed of the fresh data and the shuffles")
     args = parser.parse_args(argv)
+    if args.fit == bool(args.runs):
+        parser.error("give run directories or --fit, not both or neither")
     torch.set_num_threads(1)
     try:
         for path in args.runs:
             print(format_report(diagnose_run(path, tasks=args.tasks, steps=args.steps,
                                              min_history=args.min_history, seed=args.seed)), flush=True)
+        for seed in args.seeds if args.fit else ():
+            print(format_report(diagnose_fit(family=args.family, preset=args.preset, seed=seed,
+                                             overrides=args.overrides, agnostic=args.agnostic, tasks=args.tasks,
+                                             steps=args.steps, min_history=args.min_history,
+                                             data_seed=args.seed)), flush=True)
     except MetazooError as exc:
         print(f"diagnose: error: {exc}", file=sys.stderr)
         return exc.exit_code

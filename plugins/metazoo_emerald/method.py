@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -30,6 +30,7 @@ class Emerald(Method):
         self.optimizer = torch.optim.Adam(self.arm.parameters(), lr=config.learning_rate,
                                           weight_decay=config.weight_decay)
         self.pretrained = False
+        self.updates = 0
 
     def pretrain(self, ctx: PretrainContext) -> int:
         if self.pretrained:
@@ -52,23 +53,34 @@ class Emerald(Method):
         fit = Fit("arm", epochs=c.epochs, diverged="EMERALD ARM loss",
                   fix="lower method.learning_rate or method.beta", max_minutes=c.max_minutes)
         self.arm.train()
-        history = fit.run(self.arm.losses, self.optimizer,
-                          lambda _: data.batches(c.batch_size, rng, length=c.history_length, mix_tasks=c.mix_tasks,
-                                                 context=c.context, groups=c.context_groups),
+        history = fit.run(self.arm.losses, self.optimizer, lambda _: self._counted(
+                              data.batches(c.batch_size, rng, length=c.history_length, mix_tasks=c.mix_tasks,
+                                           context=c.context, groups=c.context_groups)),
                           progress=ctx.progress if ctx else None, log=ctx.log if ctx else None)
         self.arm.eval().requires_grad_(False)  # frozen for policy learning
         return history
+
+    def _counted(self, batches: Iterator[dict[str, torch.Tensor]]) -> Iterator[dict[str, torch.Tensor]]:
+        """``batches``, counting each one handed to the fitting loop as an ARM update."""
+        for batch in batches:
+            self.updates += 1
+            yield batch
+
+    def summary(self) -> dict[str, Any]:
+        """The number of ARM gradient steps taken."""
+        return {"arm_updates": self.updates}
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="trial")
 
     def state_dict(self) -> dict[str, Any]:
         return {"arm": self.arm.state_dict(), "optimizer": self.optimizer.state_dict(),
-                "pretrained": self.pretrained}
+                "pretrained": self.pretrained, "updates": self.updates}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.arm.load_state_dict(state["arm"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.pretrained = bool(state["pretrained"])
+        self.updates = int(state.get("updates", 0))  # checkpoints written before the count have none
         if self.pretrained:
             self.arm.eval().requires_grad_(False)
