@@ -157,3 +157,22 @@ def test_standardisation_is_fitted_stored_and_applied_at_policy_time(trained, da
         fresh.arm.obs_mean.zero_()
         fresh.arm.obs_std.fill_(1.0)
         assert not torch.allclose(fresh.arm.represent(batch["obs"], batch["window"], batch["mask"]), x)
+
+
+def test_change_input_gives_phi_the_state_change_standardised(data):
+    method = make(context_input="change")
+    arm = method.arm
+    rows = torch.as_tensor(data.rows())
+    arm.set_normalisation(torch.as_tensor(data.obs), rows)
+    change = rows[:, -2:] - rows[:, :2]
+    assert torch.allclose(arm.row_std[-2:], change.std(0)) and torch.allclose(arm.row_mean[:-2], rows[:, :-2].mean(0))
+    batch = data.batch(np.arange(50, 90), H)
+    window, mask = batch["window"], batch["mask"]
+    expected = torch.cat([window[..., :-2], window[..., -2:] - window[..., :2]], dim=-1)
+    with torch.no_grad():
+        z = arm.task_embedding(window, mask)
+        assert torch.allclose(z, arm.phi((expected - arm.row_mean) / arm.row_std * mask.unsqueeze(-1), mask))
+        # the paper's rows: phi reads [s, a, r, s'] as they are
+        paper = make()
+        paper.arm.load_state_dict(arm.state_dict())
+        assert not torch.allclose(paper.arm.task_embedding(window, mask), z)

@@ -47,6 +47,10 @@ class EmeraldConfig(ComponentConfig):
         "pass r_{t-1} and s_t through z; kept as an ablation). Policy time always uses the trailing window.")
     context_groups: int = Field(8, gt=0, description="Task groups per ARM minibatch with context 'task', each "
                                 "of batch_size // context_groups samples sharing one z (the paper: 1).")
+    context_input: Literal["transition", "change"] = Field(
+        "transition", description="What phi reads of each context transition, standardised: 'transition' the row "
+        "[s, a, r, s'] (paper); 'change' [s, a, r, s' - s], the same information with the state change, where a "
+        "task's dynamics show, at its own scale instead of a small difference of two large columns.")
     target: Literal["online", "detached"] = Field(
         "online", description="psi(s', z) in the transition loss: 'online' gets gradients (paper); 'detached' "
         "stops them, so the transition loss cannot be met by shrinking x (as in self-predictive methods).")

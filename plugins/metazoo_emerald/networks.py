@@ -82,16 +82,24 @@ class EmeraldARM(ARM):
         return self.config.latent_dim
 
     def set_normalisation(self, obs: torch.Tensor, rows: torch.Tensor) -> None:
-        """Per-coordinate mean and std of the states (psi's input) and of the [s, a, r, s'] rows (phi's)."""
-        for key, x in (("obs", obs), ("row", rows)):
+        """Per-coordinate mean and std of the states (psi's input) and of the [s, a, r, s'] rows as phi reads
+        them (``context_input``)."""
+        for key, x in (("obs", obs), ("row", self.context_rows(rows))):
             getattr(self, f"{key}_mean").copy_(x.mean(0))
             getattr(self, f"{key}_std").copy_(x.std(0).clamp(min=1e-6))
+
+    def context_rows(self, rows: torch.Tensor) -> torch.Tensor:
+        """Rows [s, a, r, s'] as phi reads them: unchanged, or [s, a, r, s' - s] with ``context_input="change"``."""
+        if self.config.context_input == "transition":
+            return rows
+        n = self.spec.obs_dim
+        return torch.cat([rows[..., :-n], rows[..., -n:] - rows[..., :n]], dim=-1)
 
     def task_embedding(self, window: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """z for each window (B, H, D) with its validity mask (B, H); zeros for the task-agnostic ARM."""
         if not self.config.task_aware:
             return window.new_zeros(len(window), self.phi.output_dim)
-        rows = (window - self.row_mean) / self.row_std * mask.unsqueeze(-1)  # padding stays zero
+        rows = (self.context_rows(window) - self.row_mean) / self.row_std * mask.unsqueeze(-1)  # padding stays 0
         z = self.phi(rows, mask)
         return z if self.config.train_encoder else z.detach()
 
