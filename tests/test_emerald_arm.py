@@ -16,6 +16,7 @@ import torch
 from metazoo_emerald.config import EmeraldConfig
 from metazoo_emerald.diagnose import shortcut_losses
 from metazoo_emerald.method import Emerald
+from metazoo_emerald.networks import EmeraldARM, LSTMEncoder, LSTMEncoderConfig
 
 from metazoo.datasets import TransitionDataset
 from metazoo.interfaces import EnvSpec, Task
@@ -176,3 +177,22 @@ def test_change_input_gives_phi_the_state_change_standardised(data):
         paper = make()
         paper.arm.load_state_dict(arm.state_dict())
         assert not torch.allclose(paper.arm.task_embedding(window, mask), z)
+
+
+def test_mean_readout_averages_the_hidden_states_of_the_valid_rows_only():
+    torch.manual_seed(0)
+    encoder = LSTMEncoder(LSTMEncoderConfig(hidden_dim=6, output_dim=3, readout="mean"), input_dim=4)
+    window = torch.randn(3, 5, 4)
+    mask = torch.tensor([[1, 1, 1, 0, 0], [1, 1, 1, 1, 1], [0, 0, 0, 0, 0]], dtype=torch.float32)
+    window[2] = 0.0  # an empty history is zero rows; row 0's padding is left random: the mask alone must drop it
+    with torch.no_grad():
+        z = encoder(window, mask)
+        out, _ = encoder.lstm(window)
+        assert torch.allclose(z[0], encoder.head(out[0, :3].mean(0)), atol=1e-6)
+        assert torch.allclose(z[1], encoder.head(out[1].mean(0)), atol=1e-6)
+        assert torch.allclose(z[2], encoder.head(out[2, 0]), atol=1e-6)  # empty history: the one zero row
+        last = LSTMEncoder(LSTMEncoderConfig(hidden_dim=6, output_dim=3), input_dim=4)
+        last.load_state_dict(encoder.state_dict())
+        assert torch.allclose(last(window, mask)[0], encoder.head(out[0, 2]), atol=1e-6)
+    arm = EmeraldARM(EmeraldConfig(phi_readout="mean"), spec=SPEC)
+    assert arm.phi.config.readout == "mean"

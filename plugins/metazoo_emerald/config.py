@@ -47,6 +47,9 @@ class EmeraldConfig(ComponentConfig):
         "pass r_{t-1} and s_t through z; kept as an ablation). Policy time always uses the trailing window.")
     context_groups: int = Field(8, gt=0, description="Task groups per ARM minibatch with context 'task', each "
                                 "of batch_size // context_groups samples sharing one z (the paper: 1).")
+    phi_readout: Literal["last", "mean"] = Field(
+        "last", description="z from the LSTM's hidden state after the last row of the window ('last', App. G) or "
+        "from the mean of its hidden states over the window's rows ('mean').")
     context_input: Literal["transition", "change"] = Field(
         "transition", description="What phi reads of each context transition, standardised: 'transition' the row "
         "[s, a, r, s'] (paper); 'change' [s, a, r, s' - s], the same information with the state change, where a "

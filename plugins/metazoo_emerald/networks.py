@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Literal
 
 import torch
 from pydantic import Field
@@ -23,14 +24,18 @@ def mlp(sizes: list[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequentia
 
 
 class LSTMEncoderConfig(ComponentConfig):
-    """An LSTM over the window, its last valid hidden state mapped linearly to z."""
+    """An LSTM over the window, its last valid hidden state (or the mean of its valid hidden states) mapped
+    linearly to z."""
 
     hidden_dim: int = Field(32, gt=0, description="LSTM hidden size.")
     output_dim: int = Field(12, gt=0, description="Size of z.")
+    readout: Literal["last", "mean"] = Field(
+        "last", description="Which hidden state gives z: 'last', after the last valid row; 'mean', the mean over "
+        "the valid rows (every row of the window counts alike, not mostly the latest ones).")
 
 
 class LSTMEncoder(Encoder):
-    """LSTM task encoder: z = W h_T, h_T the hidden state after the last valid transition."""
+    """LSTM task encoder: z = W h_T, h_T the hidden state after the last valid transition (or W mean_t h_t)."""
 
     name = "lstm"
     config_model = LSTMEncoderConfig
@@ -51,7 +56,11 @@ class LSTMEncoder(Encoder):
         last = (lengths - 1).clamp(min=0)
         # Rows after the longest valid prefix are padding for every env: no need to run the LSTM over them.
         out, _ = self.lstm(window[:, : max(int(lengths.max()), 1)])
-        return self.head(out[torch.arange(len(out)), last])
+        if self.config.readout == "last":
+            return self.head(out[torch.arange(len(out)), last])
+        valid = mask[:, : out.shape[1]].clone()
+        valid[lengths == 0, 0] = 1.0  # the zero row that stands for an empty history
+        return self.head((out * valid.unsqueeze(-1)).sum(1) / valid.sum(1, keepdim=True))
 
 
 class EmeraldARM(ARM):
@@ -64,7 +73,8 @@ class EmeraldARM(ARM):
         super().__init__(config, spec=spec)
         c = config
         self.phi = encoder or LSTMEncoder(
-            LSTMEncoderConfig(hidden_dim=c.hidden_dim, output_dim=c.context_dim), input_dim=spec.transition_dim
+            LSTMEncoderConfig(hidden_dim=c.hidden_dim, output_dim=c.context_dim, readout=c.phi_readout),
+            input_dim=spec.transition_dim,
         )
         z_dim = self.phi.output_dim
         self.psi_body = mlp([spec.obs_dim + z_dim] + [c.hidden_dim] * c.psi_layers + [c.latent_dim])
