@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from metazoo_emerald.config import EmeraldConfig
-from metazoo_emerald.diagnose import linear_task_signal, main, task_probe
+from metazoo_emerald.diagnose import linear_task_signal, main, task_probe, task_values
 from metazoo_emerald.method import Emerald
 
 from metazoo.testing import fake_dataset
@@ -77,3 +77,12 @@ def test_arm_updates_are_counted_reported_and_checkpointed():
     old = {k: v for k, v in method.state_dict().items() if k != "updates"}  # a checkpoint from before the count
     restored.load_state_dict(old)
     assert restored.updates == 0
+
+
+def test_task_values_are_the_numeric_parameters_by_task_id():
+    data = fake_dataset(steps=20)
+    values = task_values(data)
+    assert list(values) == ["target"]
+    assert values["target"].tolist() == [t.values["target"] for t in data.tasks]
+    data.tasks = ()
+    assert task_values(data) == {}

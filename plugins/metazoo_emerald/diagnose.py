@@ -36,7 +36,7 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -118,8 +118,10 @@ def linear_task_signal(data: TransitionDataset) -> dict[str, float]:
 
 def task_values(data: TransitionDataset) -> dict[str, np.ndarray]:
     """The numeric parameters of ``data.tasks``, one array per name indexed by task id."""
+    if not data.tasks:
+        return {}
     names = [k for k, v in data.tasks[0].params if isinstance(v, int | float) and not isinstance(v, bool)]
-    return {k: np.array([float(t.values[k]) for t in data.tasks]) for k in names} if data.tasks else {}
+    return {k: np.array([float(t.values[k]) for t in data.tasks]) for k in names}
 
 
 def pair_spread(x: np.ndarray, rng: np.random.Generator) -> float:
@@ -243,8 +245,19 @@ def fresh_data(sampler: TaskSampler, train: Sequence[TaskDistribution], spec: En
     return collect_random(sampler, [pool[i] for i in chosen], steps, spec, seed=seed)
 
 
-def fit_arm(*, family: str, preset: str, seed: int, overrides: Sequence[str]) -> tuple[Emerald, dict[str, Any]]:
-    """EMERALD's own pretraining alone (offline data, ARM fit) for ``family`` / ``preset``; its cost."""
+class ARMFit(NamedTuple):
+    """An ARM fitted alone, what it was fitted for, and what the fit cost."""
+
+    method: Emerald
+    sampler: TaskSampler
+    spec: EnvSpec
+    offline_steps: int
+    updates: int
+    cpu_s: float
+
+
+def fit_arm(*, family: str, preset: str, seed: int, overrides: Sequence[str]) -> ARMFit:
+    """EMERALD's own pretraining alone (offline data, ARM fit) for ``family`` / ``preset``, timed."""
     exp = resolve(method="emerald", agent="sac", family=family, preset=preset, seed=seed, overrides=list(overrides))
     seed_everything(seed, exp.settings.torch_threads)
     sampler = exp.family_cls(exp.family, seed=seed)
@@ -255,21 +268,21 @@ def fit_arm(*, family: str, preset: str, seed: int, overrides: Sequence[str]) ->
     started = time.process_time()
     offline = method.pretrain(PretrainContext(sampler, sampler.task_sets()["train"],
                                               budget=exp.settings.total_steps, seed=seed))
-    return method, {"offline_steps": offline, "updates": method.updates, "cpu_s": time.process_time() - started,
-                    "sampler": sampler, "spec": spec}
+    return ARMFit(method, sampler, spec, offline, method.updates, time.process_time() - started)
 
 
 def diagnose_fit(*, family: str, preset: str, seed: int, overrides: Sequence[str], agnostic: bool, tasks: int,
                  steps: int, min_history: int, data_seed: int) -> dict[str, Any]:
     """Fit an ARM alone (see ``fit_arm``) and diagnose it; with ``agnostic``, also the z = 0 ARM's loss."""
-    method, cost = fit_arm(family=family, preset=preset, seed=seed, overrides=overrides)
-    sampler, spec = cost.pop("sampler"), cost.pop("spec")
-    data = fresh_data(sampler, sampler.task_sets()["train"], spec, tasks=tasks, steps=steps, seed=data_seed)
-    report = {"run": f"ARM fit {family} {preset} seed {seed} {' '.join(overrides)}".rstrip(), **cost,
-              **diagnose_arm(method.arm, data, min_history=min_history, seed=data_seed)}
+    fit = fit_arm(family=family, preset=preset, seed=seed, overrides=overrides)
+    data = fresh_data(fit.sampler, fit.sampler.task_sets()["train"], fit.spec, tasks=tasks, steps=steps,
+                      seed=data_seed)
+    report = {"run": f"ARM fit {family} {preset} seed {seed} {' '.join(overrides)}".rstrip(),
+              "offline_steps": fit.offline_steps, "updates": fit.updates, "cpu_s": fit.cpu_s,
+              **diagnose_arm(fit.method.arm, data, min_history=min_history, seed=data_seed)}
     if agnostic:
-        blind, _ = fit_arm(family=family, preset=preset, seed=seed, overrides=[*overrides, "method.task_aware=false"])
-        report["agnostic_loss"] = diagnose_arm(blind.arm, data, min_history=min_history, seed=data_seed)[
+        blind = fit_arm(family=family, preset=preset, seed=seed, overrides=[*overrides, "method.task_aware=false"])
+        report["agnostic_loss"] = diagnose_arm(blind.method.arm, data, min_history=min_history, seed=data_seed)[
             "losses"]["own"]["model"]
     return report
 
