@@ -197,9 +197,11 @@ class ARMObservation(HistoryVecEnv):
         space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
         super().__init__(venv, spec, length=length, reset_on=reset_on, observation_space=space)
         self.arm = arm
+        # Live views of the history's windows: every step reads them in place, without a copy.
+        self._window = torch.from_numpy(self.history.rows)
+        self._mask = torch.from_numpy(self.history.mask)
 
     @torch.no_grad()
     def observe(self, obs: np.ndarray) -> np.ndarray:
-        window, mask = self.history.tensors()
         s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        return self.arm.represent(s, window, mask).numpy()
+        return self.arm.represent(s, self._window, self._mask).numpy()

@@ -2,8 +2,8 @@
 
 Two halves:
 
-- ``HistoryBuffer``: per-env ring buffers of the last H transitions (s, a, r, s') for a vector env,
-  used online. Windows come out chronological, valid rows first, zero rows after, with a mask.
+- ``HistoryBuffer``: per-env windows of the last H transitions (s, a, r, s') for a vector env, used
+  online and written in place. Windows are chronological, valid rows first, zero rows after, with a mask.
 - ``window_indices``: the same windows built at sample time from transitions stored once in flat
   arrays (offline datasets, replay buffers), so memory per transition does not grow with H.
 
@@ -69,7 +69,13 @@ def transition_rows(
 
 
 class HistoryBuffer:
-    """Ring buffers of the last ``length`` transitions, one per env of a vector env."""
+    """The last ``length`` transitions of each env of a vector env, kept as ready windows.
+
+    ``rows`` (num_envs, H, D) and ``mask`` (num_envs, H) *are* the windows: each push writes its row in
+    place after the valid ones (shifting a full window left by one first), so reading a window costs no
+    gather and no copy. Both arrays are allocated once and never replaced, so views of them (numpy or
+    ``torch.from_numpy``) stay live; ``window()`` and ``tensors()`` return copies.
+    """
 
     def __init__(self, num_envs: int, length: int, spec: EnvSpec) -> None:
         if length < 1:
@@ -77,8 +83,9 @@ class HistoryBuffer:
         self.spec = spec
         self.length = length
         self.rows = np.zeros((num_envs, length, spec.transition_dim), dtype=np.float32)
+        self.mask = np.zeros((num_envs, length), dtype=np.float32)
         self.count = np.zeros(num_envs, dtype=np.int64)
-        self.head = np.zeros(num_envs, dtype=np.int64)
+        self._envs = np.arange(num_envs)
 
     @property
     def num_envs(self) -> int:
@@ -88,28 +95,30 @@ class HistoryBuffer:
         """Empty the histories of ``envs`` (a boolean mask or indices; all envs if None)."""
         idx = slice(None) if envs is None else envs
         self.rows[idx] = 0.0
+        self.mask[idx] = 0.0
         self.count[idx] = 0
-        self.head[idx] = 0
 
     def push(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray) -> None:
-        """Append one transition to every env's history."""
+        """Append one transition to every env's history; a full window drops its oldest row."""
         rows = transition_rows(obs, actions, rewards, next_obs, self.spec)
-        envs = np.arange(self.num_envs)
-        self.rows[envs, self.head] = rows
-        self.head = (self.head + 1) % self.length
+        full = self.count == self.length
+        if full.all():
+            self.rows[:, :-1] = self.rows[:, 1:]
+        elif full.any():
+            shifted = np.flatnonzero(full)
+            self.rows[shifted, :-1] = self.rows[shifted, 1:]
+        slot = np.minimum(self.count, self.length - 1)
+        self.rows[self._envs, slot] = rows
+        self.mask[self._envs, slot] = 1.0
         self.count = np.minimum(self.count + 1, self.length)
 
     def window(self) -> tuple[np.ndarray, np.ndarray]:
-        """(num_envs, H, D) chronological windows, valid rows first, and their (num_envs, H) masks."""
-        start = (self.head - self.count) % self.length
-        order = (start[:, None] + np.arange(self.length)[None, :]) % self.length
-        window = np.take_along_axis(self.rows, order[:, :, None], axis=1)
-        mask = (np.arange(self.length)[None, :] < self.count[:, None]).astype(np.float32)
-        return window * mask[:, :, None], mask
+        """Copies of the (num_envs, H, D) chronological windows, valid rows first, and their (num_envs, H) masks."""
+        return self.rows.copy(), self.mask.copy()
 
     def tensors(self, device: str | torch.device = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
-        window, mask = self.window()
-        return torch.as_tensor(window, device=device), torch.as_tensor(mask, device=device)
+        """``window()`` as tensors on ``device``."""
+        return torch.tensor(self.rows, device=device), torch.tensor(self.mask, device=device)
 
 
 def window_indices(index: np.ndarray, start: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
