@@ -50,10 +50,10 @@ class WindowLayout:
         return gym.spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
 
     def join(self, obs: np.ndarray, window: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Flat float32 observations ``[s | window | mask]``, written in one pass into a new array."""
         n = len(obs)
-        return np.concatenate(
-            [np.asarray(obs, dtype=np.float32).reshape(n, -1), window.reshape(n, -1), mask.reshape(n, -1)], axis=1
-        ).astype(np.float32)
+        return np.concatenate([np.asarray(obs).reshape(n, -1), window.reshape(n, -1), mask.reshape(n, -1)], axis=1,
+                              dtype=np.float32)
 
     def split(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(state (B, obs_dim), window (B, H, row_dim), mask (B, H)) views of a batch of observations."""
@@ -70,45 +70,80 @@ class WindowObservation(HistoryVecEnv):
         super().__init__(venv, spec, length=length, reset_on=reset_on, observation_space=self.layout.space())
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
-        window, mask = self.history.window()
-        return self.layout.join(obs, window, mask)
+        return self.layout.join(obs, self.history.rows, self.history.mask)  # the history's live windows, copied once
+
+
+@dataclass(frozen=True, eq=False)
+class SharedRows:
+    """The rows that a sampled batch's windows of s and of s' are both cut from, stored once.
+
+    Row ``j`` of ``rows`` (B, H + 1, row_dim) is the transition ``H - j`` steps before the sampled one
+    (``j = H``: the sampled transition itself); ``masks[0]`` (B, H + 1) marks the rows of the window of s,
+    ``masks[1]`` those of s'. A permutation-invariant encoder (PEARL's) gets both posteriors from one pass
+    over ``rows``; masked rows hold other transitions, not zeros, so they must be masked out.
+    """
+
+    rows: torch.Tensor
+    masks: torch.Tensor
+
+
+#: The attribute of a sampled observation tensor that holds ``(SharedRows, 0 for s or 1 for s')``.
+_SHARED = "_window_shared_rows"
+
+
+def shared_rows(observations: torch.Tensor) -> tuple[SharedRows, int] | None:
+    """The ``SharedRows`` a batch of observations sampled by ``WindowReplayBuffer(share_rows=True)`` was
+    built from and which of its windows the batch holds (0: s, 1: s'); None for any other tensor."""
+    return getattr(observations, _SHARED, None)
 
 
 class WindowReplayBuffer(ReplayBuffer):
-    """An SB3 replay buffer for windowed observations that stores only s, a, r, s' and window lengths.
+    """An SB3 replay buffer for windowed observations that stores each transition once, with its window's length.
 
     Pass it to an off-policy agent with ``algo_kwargs={"replay_buffer_class": WindowReplayBuffer,
     "replay_buffer_kwargs": {"layout": layout}}``. Windows are rebuilt from the stored transitions of
     the same env, so a sampled observation equals the one the policy saw when acting, except that once
     the ring has wrapped a window holds only transitions still stored (its overwritten oldest rows are
-    dropped, never replaced by the newest data).
+    dropped, never replaced by the newest data). Each transition's row ``[s, a, r, s']`` is built once,
+    when it is added (``transitions``), so sampling is one gather of the ``H + 1`` rows that the windows of
+    s and s' span. With ``share_rows=True`` the sampled observation tensors also carry those rows
+    (``shared_rows``), for extractors that encode both windows in one pass.
     """
 
     def __init__(self, buffer_size: int, observation_space: gym.spaces.Space, action_space: gym.spaces.Space,
                  device: torch.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
-                 handle_timeout_termination: bool = True, *, layout: WindowLayout) -> None:
+                 handle_timeout_termination: bool = True, *, layout: WindowLayout, share_rows: bool = False) -> None:
         if optimize_memory_usage:
             raise ValueError("WindowReplayBuffer stores next observations itself; use optimize_memory_usage=False")
         self.layout = layout
+        self.share_rows = share_rows
         state_space = gym.spaces.Box(-np.inf, np.inf, shape=(layout.obs_dim,), dtype=np.float32)
         super().__init__(buffer_size, state_space, action_space, device, n_envs, False, handle_timeout_termination)
         self.window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
         self.next_window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
+        self.transitions = np.zeros((self.buffer_size, self.n_envs, layout.row_dim), dtype=np.float32)
         self._discrete = not isinstance(action_space, gym.spaces.Box)
         self._spec = EnvSpec(layout.obs_dim, self.action_dim if not self._discrete else int(action_space.n),
                              "discrete" if self._discrete else "continuous", 0)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.__dict__.setdefault("share_rows", False)
+        if "transitions" not in state:  # pickled before rows were stored: build them once
+            self.transitions = self._rows(np.arange(self.buffer_size))
 
     def _counts(self, flat: np.ndarray) -> np.ndarray:
         return flat.reshape(self.n_envs, -1)[:, -self.layout.length:].sum(axis=1).round().astype(np.int32)
 
     def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
             infos: list[dict[str, Any]]) -> None:
-        o = self.layout.obs_dim
-        self.window_count[self.pos] = self._counts(obs)
-        self.next_window_count[self.pos] = self._counts(next_obs)
+        o, pos = self.layout.obs_dim, self.pos
+        self.window_count[pos] = self._counts(obs)
+        self.next_window_count[pos] = self._counts(next_obs)
         states = np.asarray(obs).reshape(self.n_envs, -1)[:, :o]
         next_states = np.asarray(next_obs).reshape(self.n_envs, -1)[:, :o]
         super().add(states, next_states, action, reward, done, infos)
+        self.transitions[pos] = self._rows(np.array([pos]))[0]
 
     def _env_actions(self, actions: np.ndarray) -> np.ndarray:
         """Stored actions are SB3's scaled ones in [-1, 1]; histories hold the env's own actions."""
@@ -117,21 +152,16 @@ class WindowReplayBuffer(ReplayBuffer):
         low, high = self.action_space.low, self.action_space.high
         return low + 0.5 * (actions + 1.0) * (high - low)
 
-    def _windows(self, last: np.ndarray, env: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Windows of ``count`` transitions ending at position ``last`` (inclusive) of each env."""
-        h = self.layout.length
-        steps = np.arange(h)[None, :]
-        pos = (last[:, None] - count[:, None] + 1 + steps) % self.buffer_size
-        envs = np.broadcast_to(env[:, None], pos.shape)
-        rows = transition_rows(
-            self.observations[pos, envs].reshape(-1, self.layout.obs_dim),
-            self._env_actions(self.actions[pos, envs].reshape(pos.size, -1)),
-            self.rewards[pos, envs].reshape(-1),
-            self.next_observations[pos, envs].reshape(-1, self.layout.obs_dim),
+    def _rows(self, positions: np.ndarray) -> np.ndarray:
+        """The rows ``[s, a, r, s']`` (len(positions), n_envs, row_dim) of the stored transitions at ``positions``."""
+        n = len(positions) * self.n_envs
+        return transition_rows(
+            self.observations[positions].reshape(n, -1),
+            self._env_actions(self.actions[positions].reshape(n, -1)),
+            self.rewards[positions].reshape(n),
+            self.next_observations[positions].reshape(n, -1),
             self._spec,
-        ).reshape(len(last), h, -1)
-        mask = (steps < count[:, None]).astype(np.float32)
-        return rows * mask[:, :, None], mask
+        ).reshape(len(positions), self.n_envs, -1)
 
     def _stored_before(self, inds: np.ndarray) -> np.ndarray:
         """How many transitions older than position ``inds`` the buffer still holds.
@@ -141,20 +171,52 @@ class WindowReplayBuffer(ReplayBuffer):
         """
         return (inds - self.pos) % self.buffer_size if self.full else inds
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+    def _spans(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows (B, H + 1, D) of the H transitions before each sampled one and of itself, and the
+        lengths (2, B) of the windows of s (ending just before it) and of s' (ending at it)."""
+        h = self.layout.length
         # Windows never cross ``pos``: the rows that were overwritten drop out of the window's oldest end.
         older = self._stored_before(batch_inds)
-        count = np.minimum(self.window_count[batch_inds, env_indices], older)
-        next_count = np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)
-        window, mask = self._windows(batch_inds - 1, env_indices, count)
-        next_window, next_mask = self._windows(batch_inds, env_indices, next_count)
-        obs = self.layout.join(self.observations[batch_inds, env_indices], window, mask)
-        next_obs = self.layout.join(self.next_observations[batch_inds, env_indices], next_window, next_mask)
+        counts = np.stack([np.minimum(self.window_count[batch_inds, env_indices], older),
+                           np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)])
+        positions = (batch_inds[:, None] + np.arange(-h, 1)) % self.buffer_size
+        return self.transitions[positions, env_indices[:, None]], counts
+
+    def _windows_of(self, rows: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The windows (2, B, H, D) of s and s', valid rows first, and their masks (2, B, H), from ``_spans``."""
+        h = self.layout.length
+        steps = np.arange(h)
+        # The window of s ends at row H - 1 of the span, that of s' at row H.
+        first = np.array([[h], [h + 1]]) - counts
+        index = np.minimum(first[:, :, None] + steps, h)
+        windows = rows[np.arange(rows.shape[0])[None, :, None], index]
+        mask = (steps < counts[:, :, None]).astype(np.float32)
+        windows *= mask[..., None]
+        return windows, mask
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        rows, counts = self._spans(batch_inds, env_indices)
+        windows, masks = self._windows_of(rows, counts)
+        obs = self.layout.join(self.observations[batch_inds, env_indices], windows[0], masks[0])
+        next_obs = self.layout.join(self.next_observations[batch_inds, env_indices], windows[1], masks[1])
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
         data = (obs, self.actions[batch_inds, env_indices], next_obs, dones.reshape(-1, 1),
                 self.rewards[batch_inds, env_indices].reshape(-1, 1))
-        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        samples = ReplayBufferSamples(*(self.to_torch(x, copy=False) for x in data))
+        if self.share_rows:
+            self._attach(samples, rows, counts)
+        return samples
+
+    def _attach(self, samples: ReplayBufferSamples, rows: np.ndarray, counts: np.ndarray) -> None:
+        """Give the sampled observations the rows their windows were cut from (see ``SharedRows``)."""
+        h = self.layout.length
+        span = np.arange(h + 1)
+        last = np.array([[h - 1], [h]])
+        masks = ((span >= last[:, :, None] + 1 - counts[:, :, None]) & (span <= last[:, :, None])).astype(np.float32)
+        shared = SharedRows(self.to_torch(rows, copy=False), self.to_torch(masks, copy=False))
+        setattr(samples.observations, _SHARED, (shared, 0))
+        setattr(samples.next_observations, _SHARED, (shared, 1))
 
 
 class WindowCritic(ContinuousCritic):

@@ -12,7 +12,7 @@ from metazoo_pearl.method import Pearl
 from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior, observation_noise
 
 from metazoo.interfaces import AgentInfo
-from metazoo.sequences import WindowLayout
+from metazoo.sequences import WindowLayout, shared_rows
 from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 
 SMALL = PearlConfig(latent_dim=3, encoder_hidden=[16], context_size=4)
@@ -162,3 +162,51 @@ def test_cli_smoke(tmp_path, agent, family):
     results = smoke_train(tmp_path / "r", "pearl", agent, family, "method.context_size=4", "method.encoder_hidden=[16]",
                           learning_starts=200)
     assert results["env_steps"]["policy"] >= 400
+
+
+def _filled_sac(share_rows: bool, learning_rate: float = 3e-4) -> SACAgent:
+    """A PEARL SAC agent whose wrapped replay ring holds 100 random-action transitions of 2 envs."""
+    method = Pearl(SMALL, spec=fake_spec())
+    extra = method.agent_kwargs(AgentInfo.of(SACAgent))
+    extra["algo_kwargs"]["replay_buffer_kwargs"]["share_rows"] = share_rows
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2), training=True)
+    config = small_agent_config(SACAgent, n_envs=2, learning_starts=10_000, buffer_size=64,
+                                learning_rate=learning_rate)
+    agent = SACAgent(config, venv, seed=0, **extra)
+    agent.learn(100)  # before learning_starts: no update yet
+    return agent
+
+
+def test_one_encoder_pass_over_the_shared_rows_gives_both_posteriors_of_the_window_passes():
+    model = _filled_sac(True).model
+    np.random.seed(0)
+    batch = model.replay_buffer.sample(32)
+    extractor = model.policy.critic.features_extractor
+    shared = shared_rows(batch.observations)
+    assert shared is not None and shared_rows(batch.next_observations)[0] is shared[0]
+    with torch.no_grad():
+        for obs in (batch.observations, batch.next_observations):
+            _, mean, var = extractor.posterior(obs)
+            _, window_mean, window_var = extractor.posterior(obs.clone())  # a clone has no shared rows
+            assert shared_rows(obs.clone()) is None
+            torch.testing.assert_close(mean, window_mean, rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(var, window_var, rtol=1e-5, atol=1e-6)
+    lengths = shared[0].masks.sum(dim=-1)
+    assert (lengths[1] == lengths[0] + 1).any() and (lengths[0] == SMALL.context_size).any()  # growing and sliding
+
+
+def test_a_sac_update_runs_the_encoder_twice_and_updates_exactly_as_with_five_window_passes():
+    agents = {share: _filled_sac(share, learning_rate=0.05) for share in (True, False)}
+    passes: dict[bool, list[int]] = {True: [], False: []}
+    for share, agent in agents.items():
+        encoder = agent.model.policy.context_encoder
+        encoder.net.register_forward_hook(
+            lambda module, inputs, out, calls=passes[share]: calls.append(out.shape[:-1].numel()))
+        np.random.seed(1)
+        torch.manual_seed(1)
+        agent.model.train(gradient_steps=3, batch_size=16)
+    # One pass over 16 x (4 + 1) shared rows before the critic's step, one after it (Q(s, pi(s))).
+    assert passes[True] == [16 * 5] * 6 and passes[False] == [16 * 4] * 15
+    shared, windows = (agents[s].model.policy.state_dict() for s in (True, False))
+    for key in windows:
+        torch.testing.assert_close(shared[key], windows[key], rtol=1e-4, atol=1e-5, msg=key)

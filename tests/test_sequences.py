@@ -13,9 +13,9 @@ from stable_baselines3.sac.policies import SACPolicy
 
 from metazoo import plugins
 from metazoo.envs import make_vec_env, spec_of
-from metazoo.history import HistoryBuffer, window_indices
+from metazoo.history import HistoryBuffer, transition_rows, window_indices
 from metazoo.interfaces import EnvSpec
-from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer, WindowSACPolicy
+from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer, WindowSACPolicy, shared_rows
 
 
 def test_history_buffer_keeps_last_h_in_order_and_resets_per_env():
@@ -176,3 +176,62 @@ def test_window_replay_buffer_windows_never_cross_pos_after_the_ring_wraps():
             first = max(t - 4, oldest)  # a window starts no earlier than the oldest stored transition
             assert rows.tolist() == list(range(first, t)), (kind, i, t, rows)
             assert mask[i].tolist() == [1.0] * (t - first) + [0.0] * (4 - t + first)
+
+
+def _windows_one_by_one(buffer: WindowReplayBuffer, last: np.ndarray, env: np.ndarray,
+                        count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sampler as it was before transitions were stored as rows: every window rebuilt from s, a, r, s'."""
+    h, o = buffer.layout.length, buffer.layout.obs_dim
+    steps = np.arange(h)[None, :]
+    pos = (last[:, None] - count[:, None] + 1 + steps) % buffer.buffer_size
+    envs = np.broadcast_to(env[:, None], pos.shape)
+    rows = transition_rows(buffer.observations[pos, envs].reshape(-1, o),
+                           buffer._env_actions(buffer.actions[pos, envs].reshape(pos.size, -1)),
+                           buffer.rewards[pos, envs].reshape(-1), buffer.next_observations[pos, envs].reshape(-1, o),
+                           buffer._spec).reshape(len(last), h, -1)
+    mask = (steps < count[:, None]).astype(np.float32)
+    return rows * mask[:, :, None], mask
+
+
+@pytest.mark.parametrize("action_space", [gym.spaces.Box(-2.0, 2.0, (2,), dtype=np.float32), gym.spaces.Discrete(3)])
+def test_window_replay_buffer_samples_the_windows_of_the_per_window_sampler(action_space):
+    discrete = isinstance(action_space, gym.spaces.Discrete)
+    spec = EnvSpec(obs_dim=3, action_dim=3 if discrete else 2, action_kind="discrete" if discrete else "continuous",
+                   horizon=50)
+    n_envs, h = 3, 5
+    layout = WindowLayout.of(spec, h)
+    buffer = WindowReplayBuffer(60, layout.space(), action_space, "cpu", n_envs=n_envs, layout=layout, share_rows=True)
+    rng = np.random.default_rng(0)
+
+    def windowed(count: np.ndarray) -> np.ndarray:
+        mask = (np.arange(h)[None, :] < count[:, None]).astype(np.float32)
+        return layout.join(rng.normal(size=(n_envs, 3)), rng.normal(size=(n_envs, h, layout.row_dim)), mask)
+
+    count = np.zeros(n_envs, dtype=np.int64)
+    for _ in range(33):  # 20 positions per env: the ring wraps
+        ends = rng.random(n_envs) < 0.15
+        after = np.minimum(count + 1, h)
+        actions = rng.integers(0, 3, size=(n_envs, 1)) if discrete else rng.uniform(-1, 1, size=(n_envs, 2))
+        buffer.add(windowed(count), windowed(after), actions, rng.normal(size=n_envs), ends, [{}] * n_envs)
+        count = np.where(ends, 0, after)
+    assert buffer.full and buffer.pos != 0
+    inds = np.concatenate([np.arange(buffer.buffer_size), rng.integers(0, buffer.buffer_size, size=40)])
+    np.random.seed(5)
+    samples = buffer._get_samples(inds)
+    np.random.seed(5)
+    env = np.random.randint(0, high=n_envs, size=(len(inds),))
+    older = buffer._stored_before(inds)
+    for obs, last, counts in ((samples.observations, inds - 1, np.minimum(buffer.window_count[inds, env], older)),
+                              (samples.next_observations, inds, np.minimum(buffer.next_window_count[inds, env],
+                                                                           older + 1))):
+        window, mask = _windows_one_by_one(buffer, last, env, counts)
+        state, got_window, got_mask = (t.numpy() for t in layout.split(obs))
+        assert np.array_equal(got_window, window) and np.array_equal(got_mask, mask)
+        assert (mask.sum(axis=1) > 0).any() and (mask.sum(axis=1) < h).any()
+        # The shared rows hold the same windows: the rows their masks mark, in order.
+        shared, which = shared_rows(obs)
+        rows, marks = shared.rows.numpy(), shared.masks[which].numpy()
+        for i in range(len(inds)):
+            assert np.array_equal(rows[i][marks[i] > 0], window[i, : int(counts[i])])
+    expected_states = buffer.observations[inds, env]
+    assert np.array_equal(layout.split(samples.observations)[0].numpy(), expected_states)

@@ -48,4 +48,4 @@ class Pearl(Method):
             return {"policy_kwargs": policy_kwargs, "algo_kwargs": {"policy": PearlPPOPolicy}}
         return {"policy_kwargs": policy_kwargs,
                 "algo_kwargs": {"policy": PearlSACPolicy, "replay_buffer_class": WindowReplayBuffer,
-                                "replay_buffer_kwargs": {"layout": self.layout}}}
+                                "replay_buffer_kwargs": {"layout": self.layout, "share_rows": True}}}

@@ -22,7 +22,7 @@ from stable_baselines3.sac.policies import Actor
 from torch import nn
 from torch.nn import functional as F
 
-from metazoo.sequences import WindowLayout, WindowSACPolicy
+from metazoo.sequences import SharedRows, WindowLayout, WindowSACPolicy, shared_rows
 
 _LOW32 = 0xFFFFFFFF
 
@@ -66,6 +66,7 @@ class PosteriorEncoder(nn.Module):
         self.min_variance = min_variance
         self.net = nn.Sequential(*create_mlp(input_dim, 2 * latent_dim, list(hidden), nn.ReLU))
         self.register_buffer("noise_salt", torch.randint(0, 2**31, ()))
+        self._shared_cache: tuple[SharedRows, tuple[int, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
@@ -73,15 +74,49 @@ class PosteriorEncoder(nn.Module):
         mu, raw = params.split(self.latent_dim, dim=-1)
         return mu, F.softplus(raw).clamp(min=self.min_variance)
 
+    @staticmethod
+    def product(mu_n: torch.Tensor, var_n: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (..., latent_dim) of the product of the factors (..., N, latent_dim) where ``mask``
+        (..., N) is 1; the prior N(0, I) where it is all 0."""
+        m = mask.unsqueeze(-1)
+        precision = (m / var_n).sum(dim=-2)
+        has_context = mask.sum(dim=-1, keepdim=True) > 0
+        var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
+        mean = torch.where(has_context, var * (m * mu_n / var_n).sum(dim=-2), torch.zeros_like(precision))
+        return mean, var
+
     def forward(self, window: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, variance) of q(z | c), each (B, latent_dim), for windows (B, H, D) and masks (B, H)."""
-        mu_n, var_n = self.factors(window)
-        m = mask.unsqueeze(-1)
-        precision = (m / var_n).sum(dim=1)
-        has_context = mask.sum(dim=1, keepdim=True) > 0
-        var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
-        mean = torch.where(has_context, var * (m * mu_n / var_n).sum(dim=1), torch.zeros_like(precision))
+        return self.product(*self.factors(window), mask)
+
+    def shared_posteriors(self, shared: SharedRows) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (2, B, latent_dim) of the windows of s and s' of a sampled batch, from one pass of
+        the MLP over the rows they share.
+
+        Kept until the batch or a weight changes: SAC reads s's posterior twice and that of s' twice with the
+        same weights (actor and critic; actor and critic target), so one pass serves four of its five reads.
+        The pass records a graph when grad is enabled, and is redone for a caller that needs one it lacks.
+        A weight change is seen from the parameters' version counters, which fused Adam does not bump:
+        whoever steps an optimiser over the encoder calls ``forget`` after each step (``PearlSACPolicy``
+        hooks it to the critic's optimiser).
+        """
+        versions = tuple(p._version for p in self.parameters())
+        grad = torch.is_grad_enabled()
+        cached = self._shared_cache
+        if cached is not None and cached[0] is shared and cached[1] == versions and (cached[2] or not grad):
+            return cached[3]
+        mean, var = self.product(*self.factors(shared.rows[None]), shared.masks)
+        self._shared_cache = (shared, versions, grad, (mean, var))
         return mean, var
+
+    def forget(self, *_: Any) -> None:
+        """Drop the posteriors kept by ``shared_posteriors`` (the weights changed); any arguments are ignored,
+        so that it serves as an optimiser's step hook."""
+        self._shared_cache = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        return {**state, "_shared_cache": None}  # a batch's posteriors (and their graph) never travel
 
 
 def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -131,10 +166,16 @@ class PearlExtractor(BaseFeaturesExtractor):
         self.reproducible = reproducible
 
     def posterior(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(state, mean, variance) of a batch of windowed observations."""
+        """(state, mean, variance) of a batch of windowed observations; from the rows the batch shares with
+        its partner (s or s') when the replay buffer sampled it with them (``shared_rows``)."""
         state, window, mask = self.layout.split(observations)
-        mean, var = self.encoder(window, mask)
-        return state, mean, var
+        source = shared_rows(observations)
+        if source is None:
+            mean, var = self.encoder(window, mask)
+            return state, mean, var
+        shared, which = source
+        mean, var = self.encoder.shared_posteriors(shared)
+        return state, mean[which], var[which]
 
     def noise(self, observations: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
         """The eps of z = mean + sqrt(var) * eps for each observation."""
@@ -143,10 +184,17 @@ class PearlExtractor(BaseFeaturesExtractor):
         return torch.randn_like(mean)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.detach):
+        grad = torch.is_grad_enabled() and not self.detach
+        if shared_rows(observations) is None:
+            with torch.set_grad_enabled(grad):
+                state, mean, var = self.posterior(observations)
+        else:  # with grad whenever it is on: the shared pass may serve a later critic call on the same batch
             state, mean, var = self.posterior(observations)
+            if not grad:
+                mean, var = mean.detach(), var.detach()
+        with torch.set_grad_enabled(grad):
             features = torch.cat([state, mean + var.sqrt() * self.noise(observations, mean)], dim=1)
-        if torch.is_grad_enabled() and not self.detach and self.kl_weight > 0:
+        if grad and self.kl_weight > 0:
             features = _add_to_backward(features, self.kl_weight * kl_to_prior(mean, var).mean())
         return features
 
@@ -187,6 +235,7 @@ class PearlSACPolicy(_SharedEncoderPolicy, WindowSACPolicy):
         super()._build(lr_schedule)
         params = list(self.critic.parameters()) + list(self.context_encoder.parameters())
         self.critic.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer.register_step_post_hook(self.context_encoder.forget)
 
 
 class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
