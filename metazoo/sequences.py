@@ -105,9 +105,9 @@ class WindowReplayBuffer(ReplayBuffer):
     the same env, so a sampled observation equals the one the policy saw when acting, except that once
     the ring has wrapped a window holds only transitions still stored (its overwritten oldest rows are
     dropped, never replaced by the newest data). Each transition's row ``[s, a, r, s']`` is built once,
-    when it is added (``transitions``), so sampling is one gather of the ``H + 1`` rows that the windows of
-    s and s' span. With ``share_rows=True`` the sampled observation tensors also carry those rows
-    (``shared_rows``), for extractors that encode both windows in one pass.
+    when it is added (``transitions``), so sampling the windows of s and s' is one gather of stored rows.
+    With ``share_rows=True`` the sampled observation tensors also carry the ``H + 1`` rows that both windows
+    are cut from (``shared_rows``), for extractors that encode both in one pass.
     """
 
     def __init__(self, buffer_size: int, observation_space: gym.spaces.Space, action_space: gym.spaces.Space,
@@ -171,47 +171,39 @@ class WindowReplayBuffer(ReplayBuffer):
         """
         return (inds - self.pos) % self.buffer_size if self.full else inds
 
-    def _spans(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rows (B, H + 1, D) of the H transitions before each sampled one and of itself, and the
-        lengths (2, B) of the windows of s (ending just before it) and of s' (ending at it)."""
-        h = self.layout.length
+    def _counts_at(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+        """The lengths (2, B) of the windows of s (ending just before each sampled transition) and of s'
+        (ending at it)."""
         # Windows never cross ``pos``: the rows that were overwritten drop out of the window's oldest end.
         older = self._stored_before(batch_inds)
-        counts = np.stack([np.minimum(self.window_count[batch_inds, env_indices], older),
-                           np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)])
-        positions = (batch_inds[:, None] + np.arange(-h, 1)) % self.buffer_size
-        return self.transitions[positions, env_indices[:, None]], counts
-
-    def _windows_of(self, rows: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The windows (2, B, H, D) of s and s', valid rows first, and their masks (2, B, H), from ``_spans``."""
-        h = self.layout.length
-        steps = np.arange(h)
-        # The window of s ends at row H - 1 of the span, that of s' at row H.
-        first = np.array([[h], [h + 1]]) - counts
-        index = np.minimum(first[:, :, None] + steps, h)
-        windows = rows[np.arange(rows.shape[0])[None, :, None], index]
-        mask = (steps < counts[:, :, None]).astype(np.float32)
-        windows *= mask[..., None]
-        return windows, mask
+        return np.stack([np.minimum(self.window_count[batch_inds, env_indices], older),
+                         np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)])
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        rows, counts = self._spans(batch_inds, env_indices)
-        windows, masks = self._windows_of(rows, counts)
-        obs = self.layout.join(self.observations[batch_inds, env_indices], windows[0], masks[0])
-        next_obs = self.layout.join(self.next_observations[batch_inds, env_indices], windows[1], masks[1])
+        counts = self._counts_at(batch_inds, env_indices)
+        steps = np.arange(self.layout.length)
+        last = np.stack([batch_inds - 1, batch_inds])
+        positions = (last[:, :, None] - counts[:, :, None] + 1 + steps) % self.buffer_size
+        masks = (steps < counts[:, :, None]).astype(np.float32)
+        windows = self.transitions[positions, env_indices[:, None]]  # (2, B, H, D): one gather for s and s'
+        windows *= masks[..., None]
+        states = np.stack([self.observations[batch_inds, env_indices], self.next_observations[batch_inds, env_indices]])
+        both = np.concatenate([states, windows.reshape(*masks.shape[:2], -1), masks], axis=2)
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
-        data = (obs, self.actions[batch_inds, env_indices], next_obs, dones.reshape(-1, 1),
+        data = (both[0], self.actions[batch_inds, env_indices], both[1], dones.reshape(-1, 1),
                 self.rewards[batch_inds, env_indices].reshape(-1, 1))
         samples = ReplayBufferSamples(*(self.to_torch(x, copy=False) for x in data))
         if self.share_rows:
-            self._attach(samples, rows, counts)
+            self._attach(samples, batch_inds, env_indices, counts)
         return samples
 
-    def _attach(self, samples: ReplayBufferSamples, rows: np.ndarray, counts: np.ndarray) -> None:
+    def _attach(self, samples: ReplayBufferSamples, batch_inds: np.ndarray, env_indices: np.ndarray,
+                counts: np.ndarray) -> None:
         """Give the sampled observations the rows their windows were cut from (see ``SharedRows``)."""
         h = self.layout.length
         span = np.arange(h + 1)
+        rows = self.transitions[(batch_inds[:, None] + span - h) % self.buffer_size, env_indices[:, None]]
         last = np.array([[h - 1], [h]])
         masks = ((span >= last[:, :, None] + 1 - counts[:, :, None]) & (span <= last[:, :, None])).astype(np.float32)
         shared = SharedRows(self.to_torch(rows, copy=False), self.to_torch(masks, copy=False))

@@ -198,6 +198,8 @@ def test_one_encoder_pass_over_the_shared_rows_gives_both_posteriors_of_the_wind
 def test_a_sac_update_runs_the_encoder_twice_and_updates_exactly_as_with_five_window_passes():
     agents = {share: _filled_sac(share, learning_rate=0.05) for share in (True, False)}
     passes: dict[bool, list[int]] = {True: [], False: []}
+    # The reference: every read of a window runs the encoder over it, nothing is kept.
+    agents[False].model.policy.context_encoder.kept = lambda source, compute, graph: compute()
     for share, agent in agents.items():
         encoder = agent.model.policy.context_encoder
         encoder.net.register_forward_hook(

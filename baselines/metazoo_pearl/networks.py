@@ -12,6 +12,7 @@ compares the same z before and after an update.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -66,57 +67,68 @@ class PosteriorEncoder(nn.Module):
         self.min_variance = min_variance
         self.net = nn.Sequential(*create_mlp(input_dim, 2 * latent_dim, list(hidden), nn.ReLU))
         self.register_buffer("noise_salt", torch.randint(0, 2**31, ()))
-        self._shared_cache: tuple[SharedRows, tuple[int, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
+        # (source, versions, whether its graph is still free for a caller, (mean, variance)); see ``kept``.
+        self._kept: tuple[object, tuple[Any, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
         params = self.net(rows[..., : self.input_dim])
         mu, raw = params.split(self.latent_dim, dim=-1)
-        return mu, F.softplus(raw).clamp(min=self.min_variance)
+        return mu, F.softplus(raw.contiguous()).clamp(min=self.min_variance)  # contiguous: the vectorised kernel
 
     @staticmethod
-    def product(mu_n: torch.Tensor, var_n: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mean, variance) (..., latent_dim) of the product of the factors (..., N, latent_dim) where ``mask``
-        (..., N) is 1; the prior N(0, I) where it is all 0."""
-        m = mask.unsqueeze(-1)
-        precision = (m / var_n).sum(dim=-2)
-        has_context = mask.sum(dim=-1, keepdim=True) > 0
+    def product(mu_n: torch.Tensor, var_n: torch.Tensor, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (..., K, latent_dim) of the products of the factors (..., N, latent_dim) that each of
+        the K masks (..., K, N) marks; the prior N(0, I) for an all-zero mask. The sums over N are products
+        with the masks, so unmarked rows weigh exactly 0."""
+        inv = 1.0 / var_n
+        precision = masks @ inv
+        has_context = masks.sum(dim=-1, keepdim=True) > 0
         var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
-        mean = torch.where(has_context, var * (m * mu_n / var_n).sum(dim=-2), torch.zeros_like(precision))
+        mean = torch.where(has_context, var * (masks @ (mu_n * inv)), torch.zeros_like(precision))
         return mean, var
 
     def forward(self, window: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, variance) of q(z | c), each (B, latent_dim), for windows (B, H, D) and masks (B, H)."""
-        return self.product(*self.factors(window), mask)
+        mean, var = self.product(*self.factors(window), mask.unsqueeze(-2))
+        return mean.squeeze(-2), var.squeeze(-2)
 
-    def shared_posteriors(self, shared: SharedRows) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mean, variance) (2, B, latent_dim) of the windows of s and s' of a sampled batch, from one pass of
-        the MLP over the rows they share.
+    def shared(self, rows: SharedRows) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (2, B, latent_dim) of the windows of s and of s' of a sampled batch, from one pass
+        of the MLP over the rows they share."""
+        mean, var = self.product(*self.factors(rows.rows), rows.masks.transpose(0, 1))
+        return mean.transpose(0, 1), var.transpose(0, 1)
 
-        Kept until the batch or a weight changes: SAC reads s's posterior twice and that of s' twice with the
-        same weights (actor and critic; actor and critic target), so one pass serves four of its five reads.
-        The pass records a graph when grad is enabled, and is redone for a caller that needs one it lacks.
-        A weight change is seen from the parameters' version counters, which fused Adam does not bump:
-        whoever steps an optimiser over the encoder calls ``forget`` after each step (``PearlSACPolicy``
-        hooks it to the critic's optimiser).
+    def kept(self, source: object, compute: Callable[[], tuple[torch.Tensor, torch.Tensor]], *,
+             graph: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """``compute()``, kept for the next calls with the same ``source`` while neither it nor a weight changes.
+
+        The networks of a policy read one batch through this encoder several times with the same weights:
+        SAC's actor and critic read s, its actor and critic target read s' (one ``SharedRows`` for both), PPO's
+        policy and value function read each minibatch. The first call computes with grad whenever grad is on,
+        and the graph goes to the first caller that asks for it (``graph=True``); one graph serves one backward,
+        so a later caller asking for a graph gets a new pass. A change is seen from version counters (of the
+        weights, and of ``source`` if it is a tensor), which fused Adam does not bump: whoever steps an optimiser
+        over the encoder calls ``forget`` after each step (the policies hook it to their optimisers).
         """
-        versions = tuple(p._version for p in self.parameters())
-        grad = torch.is_grad_enabled()
-        cached = self._shared_cache
-        if cached is not None and cached[0] is shared and cached[1] == versions and (cached[2] or not grad):
-            return cached[3]
-        mean, var = self.product(*self.factors(shared.rows[None]), shared.masks)
-        self._shared_cache = (shared, versions, grad, (mean, var))
-        return mean, var
+        versions = (tuple(p._version for p in self.parameters()), getattr(source, "_version", 0))
+        kept = self._kept
+        if kept is not None and kept[0] is source and kept[1] == versions and (not graph or kept[2]):
+            if graph:
+                self._kept = (*kept[:2], False, kept[3])  # its graph is taken
+            return kept[3]
+        result = compute()
+        self._kept = (source, versions, torch.is_grad_enabled() and not graph, result)
+        return result
 
     def forget(self, *_: Any) -> None:
-        """Drop the posteriors kept by ``shared_posteriors`` (the weights changed); any arguments are ignored,
-        so that it serves as an optimiser's step hook."""
-        self._shared_cache = None
+        """Drop the result kept by ``kept`` (the weights changed); any arguments are ignored, so that it serves as
+        an optimiser's step hook."""
+        self._kept = None
 
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
-        return {**state, "_shared_cache": None}  # a batch's posteriors (and their graph) never travel
+        return {**state, "_kept": None}  # a batch's posteriors (and their graph) never travel
 
 
 def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -165,16 +177,21 @@ class PearlExtractor(BaseFeaturesExtractor):
         self.detach = detach
         self.reproducible = reproducible
 
-    def posterior(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(state, mean, variance) of a batch of windowed observations; from the rows the batch shares with
-        its partner (s or s') when the replay buffer sampled it with them (``shared_rows``)."""
+    def posterior(self, observations: torch.Tensor, graph: bool | None = None) -> tuple[
+        torch.Tensor, torch.Tensor, torch.Tensor
+    ]:
+        """(state, mean, variance) of a batch of windowed observations, kept by the encoder for the policy's
+        other networks (``PosteriorEncoder.kept``; ``graph``: whether the caller backpropagates through it,
+        by default whenever grad is on); from the rows the batch shares with its partner (s or s') when the
+        replay buffer sampled it with them (``shared_rows``)."""
+        graph = torch.is_grad_enabled() if graph is None else graph
         state, window, mask = self.layout.split(observations)
-        source = shared_rows(observations)
-        if source is None:
-            mean, var = self.encoder(window, mask)
+        found = shared_rows(observations)
+        if found is None:
+            mean, var = self.encoder.kept(observations, lambda: self.encoder(window, mask), graph=graph)
             return state, mean, var
-        shared, which = source
-        mean, var = self.encoder.shared_posteriors(shared)
+        shared, which = found
+        mean, var = self.encoder.kept(shared, lambda: self.encoder.shared(shared), graph=graph)
         return state, mean[which], var[which]
 
     def noise(self, observations: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
@@ -185,13 +202,9 @@ class PearlExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         grad = torch.is_grad_enabled() and not self.detach
-        if shared_rows(observations) is None:
-            with torch.set_grad_enabled(grad):
-                state, mean, var = self.posterior(observations)
-        else:  # with grad whenever it is on: the shared pass may serve a later critic call on the same batch
-            state, mean, var = self.posterior(observations)
-            if not grad:
-                mean, var = mean.detach(), var.detach()
+        state, mean, var = self.posterior(observations, graph=grad)  # with grad whenever it is on: for the critic
+        if not grad:
+            mean, var = mean.detach(), var.detach()
         with torch.set_grad_enabled(grad):
             features = torch.cat([state, mean + var.sqrt() * self.noise(observations, mean)], dim=1)
         if grad and self.kl_weight > 0:
@@ -248,3 +261,4 @@ class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
         super().__init__(*args, **kwargs)
         self.pi_features_extractor.detach = True
         self.pi_features_extractor.reproducible = self.vf_features_extractor.reproducible = True
+        self.optimizer.register_step_post_hook(self.context_encoder.forget)

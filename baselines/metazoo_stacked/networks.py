@@ -23,6 +23,5 @@ class StackedExtractor(BaseFeaturesExtractor):
         self.include_mask = include_mask
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        state, window, mask = self.layout.split(observations)
-        parts = [state, window.flatten(1)] + ([mask] if self.include_mask else [])
-        return torch.cat(parts, dim=1)
+        # The observation is already [s | window rows | mask]: the features are it, or it without the mask.
+        return observations if self.include_mask else observations[:, : -self.layout.length]
