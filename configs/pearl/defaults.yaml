@@ -13,6 +13,5 @@ presets:
     agent: {net_arch: [300, 300, 300]}
   cpu:
     # Speed on one core: a 16-transition context and a two-layer 32-unit encoder (every SAC update runs
-    # the encoder over batch x context rows five times; about 2x plain SAC's time per step). The agent
-    # keeps the family's networks.
+    # the encoder twice over batch x (context + 1) rows). The agent keeps the family's networks.
     method: {context_size: 16, encoder_hidden: [32, 32]}
