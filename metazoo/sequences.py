@@ -121,7 +121,7 @@ class WindowReplayBuffer(ReplayBuffer):
         super().__init__(buffer_size, state_space, action_space, device, n_envs, False, handle_timeout_termination)
         self.window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
         self.next_window_count = np.zeros((self.buffer_size, self.n_envs), dtype=np.int32)
-        self.transitions = np.zeros((self.buffer_size, self.n_envs, layout.row_dim), dtype=np.float32)
+        self._transitions: np.ndarray | None = None  # allocated by the first ``add``
         self._discrete = not isinstance(action_space, gym.spaces.Box)
         self._spec = EnvSpec(layout.obs_dim, self.action_dim if not self._discrete else int(action_space.n),
                              "discrete" if self._discrete else "continuous", 0)
@@ -129,8 +129,15 @@ class WindowReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("share_rows", False)
-        if "transitions" not in state:  # pickled before rows were stored: build them once
-            self.transitions = self._rows(np.arange(self.buffer_size))
+        if "_transitions" not in state:  # pickled before rows were stored: build them once
+            self._transitions = self._rows(np.arange(self.buffer_size))
+
+    @property
+    def transitions(self) -> np.ndarray:
+        """The row ``[s, a, r, s']`` of every stored transition, (buffer_size, n_envs, row_dim)."""
+        if self._transitions is None:
+            self._transitions = np.zeros((self.buffer_size, self.n_envs, self.layout.row_dim), dtype=np.float32)
+        return self._transitions
 
     def _counts(self, flat: np.ndarray) -> np.ndarray:
         return flat.reshape(self.n_envs, -1)[:, -self.layout.length:].sum(axis=1).round().astype(np.int32)
@@ -152,16 +159,31 @@ class WindowReplayBuffer(ReplayBuffer):
         low, high = self.action_space.low, self.action_space.high
         return low + 0.5 * (actions + 1.0) * (high - low)
 
-    def _rows(self, positions: np.ndarray) -> np.ndarray:
-        """The rows ``[s, a, r, s']`` (len(positions), n_envs, row_dim) of the stored transitions at ``positions``."""
-        n = len(positions) * self.n_envs
+    def _rows_at(self, pos: np.ndarray, env: np.ndarray) -> np.ndarray:
+        """The rows ``[s, a, r, s']`` (*pos.shape, row_dim) of the stored transitions at (``pos``, ``env``)."""
+        o = self.layout.obs_dim
         return transition_rows(
-            self.observations[positions].reshape(n, -1),
-            self._env_actions(self.actions[positions].reshape(n, -1)),
-            self.rewards[positions].reshape(n),
-            self.next_observations[positions].reshape(n, -1),
+            self.observations[pos, env].reshape(-1, o),
+            self._env_actions(self.actions[pos, env].reshape(pos.size, -1)),
+            self.rewards[pos, env].reshape(-1),
+            self.next_observations[pos, env].reshape(-1, o),
             self._spec,
-        ).reshape(len(positions), self.n_envs, -1)
+        ).reshape(*pos.shape, -1)
+
+    def _rows(self, positions: np.ndarray) -> np.ndarray:
+        """The rows (len(positions), n_envs, row_dim) of every env's stored transitions at ``positions``."""
+        pos, env = np.meshgrid(positions, np.arange(self.n_envs), indexing="ij")
+        return self._rows_at(pos, env)
+
+    def _windows(self, last: np.ndarray, env: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Windows of ``count`` transitions ending at position ``last`` (inclusive) of each env, rebuilt from the
+        stored s, a, r and s' (for subclasses that store transitions without ``add``'s rows)."""
+        h = self.layout.length
+        steps = np.arange(h)[None, :]
+        pos = (last[:, None] - count[:, None] + 1 + steps) % self.buffer_size
+        rows = self._rows_at(pos, np.broadcast_to(env[:, None], pos.shape))
+        mask = (steps < count[:, None]).astype(np.float32)
+        return rows * mask[:, :, None], mask
 
     def _stored_before(self, inds: np.ndarray) -> np.ndarray:
         """How many transitions older than position ``inds`` the buffer still holds.

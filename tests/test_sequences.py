@@ -13,7 +13,7 @@ from stable_baselines3.sac.policies import SACPolicy
 
 from metazoo import plugins
 from metazoo.envs import make_vec_env, spec_of
-from metazoo.history import HistoryBuffer, transition_rows, window_indices
+from metazoo.history import HistoryBuffer, window_indices
 from metazoo.interfaces import EnvSpec
 from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer, WindowSACPolicy, shared_rows
 
@@ -178,23 +178,8 @@ def test_window_replay_buffer_windows_never_cross_pos_after_the_ring_wraps():
             assert mask[i].tolist() == [1.0] * (t - first) + [0.0] * (4 - t + first)
 
 
-def _windows_one_by_one(buffer: WindowReplayBuffer, last: np.ndarray, env: np.ndarray,
-                        count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The sampler as it was before transitions were stored as rows: every window rebuilt from s, a, r, s'."""
-    h, o = buffer.layout.length, buffer.layout.obs_dim
-    steps = np.arange(h)[None, :]
-    pos = (last[:, None] - count[:, None] + 1 + steps) % buffer.buffer_size
-    envs = np.broadcast_to(env[:, None], pos.shape)
-    rows = transition_rows(buffer.observations[pos, envs].reshape(-1, o),
-                           buffer._env_actions(buffer.actions[pos, envs].reshape(pos.size, -1)),
-                           buffer.rewards[pos, envs].reshape(-1), buffer.next_observations[pos, envs].reshape(-1, o),
-                           buffer._spec).reshape(len(last), h, -1)
-    mask = (steps < count[:, None]).astype(np.float32)
-    return rows * mask[:, :, None], mask
-
-
 @pytest.mark.parametrize("action_space", [gym.spaces.Box(-2.0, 2.0, (2,), dtype=np.float32), gym.spaces.Discrete(3)])
-def test_window_replay_buffer_samples_the_windows_of_the_per_window_sampler(action_space):
+def test_window_replay_buffer_gathers_the_windows_that_the_per_window_rebuild_gives(action_space):
     discrete = isinstance(action_space, gym.spaces.Discrete)
     spec = EnvSpec(obs_dim=3, action_dim=3 if discrete else 2, action_kind="discrete" if discrete else "continuous",
                    horizon=50)
@@ -224,7 +209,7 @@ def test_window_replay_buffer_samples_the_windows_of_the_per_window_sampler(acti
     for obs, last, counts in ((samples.observations, inds - 1, np.minimum(buffer.window_count[inds, env], older)),
                               (samples.next_observations, inds, np.minimum(buffer.next_window_count[inds, env],
                                                                            older + 1))):
-        window, mask = _windows_one_by_one(buffer, last, env, counts)
+        window, mask = buffer._windows(last, env, counts)  # rebuilt window by window from s, a, r, s'
         state, got_window, got_mask = (t.numpy() for t in layout.split(obs))
         assert np.array_equal(got_window, window) and np.array_equal(got_mask, mask)
         assert (mask.sum(axis=1) > 0).any() and (mask.sum(axis=1) < h).any()
