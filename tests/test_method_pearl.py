@@ -212,3 +212,19 @@ def test_a_sac_update_runs_the_encoder_twice_and_updates_exactly_as_with_five_wi
     shared, windows = (agents[s].model.policy.state_dict() for s in (True, False))
     for key in windows:
         torch.testing.assert_close(shared[key], windows[key], rtol=1e-4, atol=1e-5, msg=key)
+
+
+def test_ppo_policy_and_value_function_share_one_encoder_pass_per_batch_until_the_optimiser_steps():
+    method = Pearl(SMALL, spec=fake_spec())
+    policy = _agent(PPOAgent, method).model.policy
+    obs = torch.as_tensor(method.wrap_env(fake_vec_env("continuous", n_envs=1), training=True).reset()).repeat(4, 1)
+    calls: list[int] = []
+    policy.context_encoder.net.register_forward_hook(lambda module, inputs, out: calls.append(len(out)))
+    values, log_prob, _ = policy.evaluate_actions(obs, torch.zeros(4, 1))
+    assert calls == [4]  # the policy's read computed it, the value function's reused it
+    (values.sum() + log_prob.sum()).backward()
+    assert all(p.grad is not None for p in policy.context_encoder.parameters())  # the value loss got the graph
+    policy.optimizer.step()
+    with torch.no_grad():
+        again, _, _ = policy.evaluate_actions(obs, torch.zeros(4, 1))
+    assert calls == [4, 4] and not torch.equal(again, values.detach())  # new weights, a new pass

@@ -69,6 +69,7 @@ class PosteriorEncoder(nn.Module):
         self.register_buffer("noise_salt", torch.randint(0, 2**31, ()))
         # (source, versions, whether its graph is still free for a caller, (mean, variance)); see ``kept``.
         self._kept: tuple[object, tuple[Any, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
+        self._kept_noise: tuple[torch.Tensor, tuple[int, int], torch.Tensor] | None = None
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
@@ -121,6 +122,17 @@ class PosteriorEncoder(nn.Module):
         self._kept = (source, versions, torch.is_grad_enabled() and not graph, result)
         return result
 
+    def noise_of(self, observations: torch.Tensor) -> torch.Tensor:
+        """``observation_noise`` of a batch under this encoder's salt, kept for the next call with the same
+        batch (PPO's policy and value function read each batch, and the hash is a good part of their cost)."""
+        key = (observations._version, self.noise_salt._version)
+        kept = self._kept_noise
+        if kept is not None and kept[0] is observations and kept[1] == key:
+            return kept[2]
+        noise = observation_noise(observations, self.latent_dim, self.noise_salt)
+        self._kept_noise = (observations, key, noise)
+        return noise
+
     def forget(self, *_: Any) -> None:
         """Drop the result kept by ``kept`` (the weights changed); any arguments are ignored, so that it serves as
         an optimiser's step hook."""
@@ -128,7 +140,7 @@ class PosteriorEncoder(nn.Module):
 
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
-        return {**state, "_kept": None}  # a batch's posteriors (and their graph) never travel
+        return {**state, "_kept": None, "_kept_noise": None}  # a batch's posteriors (and graph) never travel
 
 
 def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -197,7 +209,7 @@ class PearlExtractor(BaseFeaturesExtractor):
     def noise(self, observations: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
         """The eps of z = mean + sqrt(var) * eps for each observation."""
         if self.reproducible:
-            return observation_noise(observations, mean.shape[1], self.encoder.noise_salt)
+            return self.encoder.noise_of(observations)
         return torch.randn_like(mean)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
