@@ -12,6 +12,7 @@ compares the same z before and after an update.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ from stable_baselines3.sac.policies import Actor
 from torch import nn
 from torch.nn import functional as F
 
-from metazoo.sequences import WindowLayout, WindowSACPolicy
+from metazoo.sequences import SharedRows, WindowLayout, WindowSACPolicy, shared_rows
 
 _LOW32 = 0xFFFFFFFF
 
@@ -66,22 +67,80 @@ class PosteriorEncoder(nn.Module):
         self.min_variance = min_variance
         self.net = nn.Sequential(*create_mlp(input_dim, 2 * latent_dim, list(hidden), nn.ReLU))
         self.register_buffer("noise_salt", torch.randint(0, 2**31, ()))
+        # (source, versions, whether its graph is still free for a caller, (mean, variance)); see ``kept``.
+        self._kept: tuple[object, tuple[Any, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
+        self._kept_noise: tuple[torch.Tensor, tuple[int, int], torch.Tensor] | None = None
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
         params = self.net(rows[..., : self.input_dim])
         mu, raw = params.split(self.latent_dim, dim=-1)
-        return mu, F.softplus(raw).clamp(min=self.min_variance)
+        return mu, F.softplus(raw.contiguous()).clamp(min=self.min_variance)  # contiguous: the vectorised kernel
+
+    @staticmethod
+    def product(mu_n: torch.Tensor, var_n: torch.Tensor, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (..., K, latent_dim) of the products of the factors (..., N, latent_dim) that each of
+        the K masks (..., K, N) marks; the prior N(0, I) for an all-zero mask. The sums over N are products
+        with the masks, so unmarked rows weigh exactly 0."""
+        inv = 1.0 / var_n
+        precision = masks @ inv
+        has_context = masks.sum(dim=-1, keepdim=True) > 0
+        var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
+        mean = torch.where(has_context, var * (masks @ (mu_n * inv)), torch.zeros_like(precision))
+        return mean, var
 
     def forward(self, window: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, variance) of q(z | c), each (B, latent_dim), for windows (B, H, D) and masks (B, H)."""
-        mu_n, var_n = self.factors(window)
-        m = mask.unsqueeze(-1)
-        precision = (m / var_n).sum(dim=1)
-        has_context = mask.sum(dim=1, keepdim=True) > 0
-        var = torch.where(has_context, 1.0 / precision.clamp(min=1e-12), torch.ones_like(precision))
-        mean = torch.where(has_context, var * (m * mu_n / var_n).sum(dim=1), torch.zeros_like(precision))
-        return mean, var
+        mean, var = self.product(*self.factors(window), mask.unsqueeze(-2))
+        return mean.squeeze(-2), var.squeeze(-2)
+
+    def shared(self, rows: SharedRows) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, variance) (2, B, latent_dim) of the windows of s and of s' of a sampled batch, from one pass
+        of the MLP over the rows they share."""
+        mean, var = self.product(*self.factors(rows.rows), rows.masks.transpose(0, 1))
+        return mean.transpose(0, 1), var.transpose(0, 1)
+
+    def kept(self, source: object, compute: Callable[[], tuple[torch.Tensor, torch.Tensor]], *,
+             graph: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """``compute()``, kept for the next calls with the same ``source`` while neither it nor a weight changes.
+
+        The networks of a policy read one batch through this encoder several times with the same weights:
+        SAC's actor and critic read s, its actor and critic target read s' (one ``SharedRows`` for both), PPO's
+        policy and value function read each minibatch. The first call computes with grad whenever grad is on,
+        and the graph goes to the first caller that asks for it (``graph=True``); one graph serves one backward,
+        so a later caller asking for a graph gets a new pass. A change is seen from version counters (of the
+        weights, and of ``source`` if it is a tensor), which fused Adam does not bump: whoever steps an optimiser
+        over the encoder calls ``forget`` after each step (the policies hook it to their optimisers).
+        """
+        versions = (tuple(p._version for p in self.parameters()), getattr(source, "_version", 0))
+        kept = self._kept
+        if kept is not None and kept[0] is source and kept[1] == versions and (not graph or kept[2]):
+            if graph:
+                self._kept = (*kept[:2], False, kept[3])  # its graph is taken
+            return kept[3]
+        result = compute()
+        self._kept = (source, versions, torch.is_grad_enabled() and not graph, result)
+        return result
+
+    def noise_of(self, observations: torch.Tensor) -> torch.Tensor:
+        """``observation_noise`` of a batch under this encoder's salt, kept for the next call with the same
+        batch (PPO's policy and value function read each batch, and the hash is a good part of their cost)."""
+        key = (observations._version, self.noise_salt._version)
+        kept = self._kept_noise
+        if kept is not None and kept[0] is observations and kept[1] == key:
+            return kept[2]
+        noise = observation_noise(observations, self.latent_dim, self.noise_salt)
+        self._kept_noise = (observations, key, noise)
+        return noise
+
+    def forget(self, *_: Any) -> None:
+        """Drop the result kept by ``kept`` (the weights changed); any arguments are ignored, so that it serves as
+        an optimiser's step hook."""
+        self._kept = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        return {**state, "_kept": None, "_kept_noise": None}  # a batch's posteriors (and graph) never travel
 
 
 def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -130,23 +189,37 @@ class PearlExtractor(BaseFeaturesExtractor):
         self.detach = detach
         self.reproducible = reproducible
 
-    def posterior(self, observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(state, mean, variance) of a batch of windowed observations."""
+    def posterior(self, observations: torch.Tensor, graph: bool | None = None) -> tuple[
+        torch.Tensor, torch.Tensor, torch.Tensor
+    ]:
+        """(state, mean, variance) of a batch of windowed observations, kept by the encoder for the policy's
+        other networks (``PosteriorEncoder.kept``; ``graph``: whether the caller backpropagates through it,
+        by default whenever grad is on); from the rows the batch shares with its partner (s or s') when the
+        replay buffer sampled it with them (``shared_rows``)."""
+        graph = torch.is_grad_enabled() if graph is None else graph
         state, window, mask = self.layout.split(observations)
-        mean, var = self.encoder(window, mask)
-        return state, mean, var
+        found = shared_rows(observations)
+        if found is None:
+            mean, var = self.encoder.kept(observations, lambda: self.encoder(window, mask), graph=graph)
+            return state, mean, var
+        shared, which = found
+        mean, var = self.encoder.kept(shared, lambda: self.encoder.shared(shared), graph=graph)
+        return state, mean[which], var[which]
 
     def noise(self, observations: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
         """The eps of z = mean + sqrt(var) * eps for each observation."""
         if self.reproducible:
-            return observation_noise(observations, mean.shape[1], self.encoder.noise_salt)
+            return self.encoder.noise_of(observations)
         return torch.randn_like(mean)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.detach):
-            state, mean, var = self.posterior(observations)
+        grad = torch.is_grad_enabled() and not self.detach
+        state, mean, var = self.posterior(observations, graph=grad)  # with grad whenever it is on: for the critic
+        if not grad:
+            mean, var = mean.detach(), var.detach()
+        with torch.set_grad_enabled(grad):
             features = torch.cat([state, mean + var.sqrt() * self.noise(observations, mean)], dim=1)
-        if torch.is_grad_enabled() and not self.detach and self.kl_weight > 0:
+        if grad and self.kl_weight > 0:
             features = _add_to_backward(features, self.kl_weight * kl_to_prior(mean, var).mean())
         return features
 
@@ -187,6 +260,7 @@ class PearlSACPolicy(_SharedEncoderPolicy, WindowSACPolicy):
         super()._build(lr_schedule)
         params = list(self.critic.parameters()) + list(self.context_encoder.parameters())
         self.critic.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer.register_step_post_hook(self.context_encoder.forget)
 
 
 class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
@@ -199,3 +273,4 @@ class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
         super().__init__(*args, **kwargs)
         self.pi_features_extractor.detach = True
         self.pi_features_extractor.reproducible = self.vf_features_extractor.reproducible = True
+        self.optimizer.register_step_post_hook(self.context_encoder.forget)
