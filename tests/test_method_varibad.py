@@ -9,6 +9,7 @@ from conftest import smoke_train
 from metazoo_varibad.config import VariBADConfig
 from metazoo_varibad.method import BeliefObservation, BeliefReplayBuffer, TrialStore, VariBAD
 from metazoo_varibad.networks import BeliefEncoder, VariBADVAE, gaussian_kl, kl_to_previous
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from torch.distributions import Normal, kl_divergence
 
 from metazoo import plugins
@@ -261,21 +262,110 @@ def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> di
 
 
 def test_sac_buffer_beliefs_never_reach_across_pos_after_the_ring_wraps(pendulum):
-    size, total = 64, 150  # one trial, wrapped: position pos holds step total - size
+    size, total = 64, 150  # one trial, wrapped: 32 positions per env, position pos holds step 150 - 32
     method, venv, buffer = _sac_buffer(pendulum, size)
     rng = np.random.default_rng(1)
-    obs = venv.reset()
+    obs, seen = venv.reset(), []
     for _ in range(total):
         action = rng.uniform(-1, 1, size=(2, 1)).astype(np.float32)
         new_obs, reward, done, infos = venv.step(2 * action)
         buffer.add(obs, new_obs, action, reward, done, infos)
+        seen.append(new_obs[1, pendulum[1].obs_dim:].copy())
         obs = new_obs
     assert buffer.full and buffer.pos == total % size
+    at, env = np.array([buffer.pos]), np.array([1])
+    assert np.array_equal(buffer.beliefs(at, env)[1][0], seen[total - buffer.buffer_size])  # until an update: as seen
+    method.vae.encoder.version += 1  # an update: the cut trial is re-encoded from its oldest stored transition
     for offset in (0, 8):  # the oldest stored transition, and one 8 steps after it
-        at, env = np.array([(buffer.pos + offset) % size]), np.array([1])
+        at = np.array([(buffer.pos + offset) % size])
         before, after = buffer.beliefs(at, env)
         rows, _ = buffer._windows(at, env, np.array([offset + 1]))  # the stored part of the trial only
         with torch.no_grad():
             direct = method.vae.encoder.flat_beliefs(torch.as_tensor(rows))[0].numpy()
         assert np.allclose(after[0], direct[offset + 1], atol=1e-5)
         assert np.allclose(before[0], direct[offset], atol=1e-5)
+
+
+def _fill(venv, buffer, steps: int, seed: int) -> tuple[list[np.ndarray], list[list[list[np.ndarray]]]]:
+    """``steps`` random steps of ``venv`` into ``buffer``: the observations acted on (with their beliefs) and,
+    per env, its trials as lists of transition rows (what the encoder reads), as the test saw them."""
+    spec, rng = venv.spec, np.random.default_rng(seed)
+    obs, seen, trials = venv.reset(), [], [[[]] for _ in range(venv.num_envs)]
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, size=(venv.num_envs, 1)).astype(np.float32)
+        new_obs, reward, done, infos = venv.step(2 * action)
+        nxt = new_obs.copy()
+        for i in np.flatnonzero(done):
+            nxt[i] = infos[i]["terminal_observation"]
+        buffer.add(obs, nxt, action, reward, done, infos)
+        rows = transition_rows(obs[:, :spec.obs_dim], 2 * action, reward, nxt[:, :spec.obs_dim], spec)
+        for i in range(venv.num_envs):
+            trials[i][-1].append(rows[i])
+            if done[i] and infos[i]["trial_done"]:
+                trials[i].append([])
+        seen.append((obs.copy(), nxt.copy()))
+        obs = new_obs
+    return seen, trials
+
+
+def _from_scratch(encoder, trials: list[list[list[np.ndarray]]]) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, envs, 2L) beliefs before and after each transition, each trial prefix encoded by a fresh pass."""
+    before, after = [], []
+    for env_trials in trials:
+        b, a = [], []
+        for trial in filter(None, env_trials):
+            with torch.no_grad():
+                flat = encoder.flat_beliefs(torch.as_tensor(np.stack(trial))[None])[0].numpy()
+            b.append(flat[:-1])
+            a.append(flat[1:])
+        before.append(np.concatenate(b))
+        after.append(np.concatenate(a))
+    return np.stack(before, axis=1), np.stack(after, axis=1)
+
+
+@pytest.mark.parametrize("reencode_rows", [400, 1 << 15])  # one trial per GRU unroll, and all at once
+def test_sac_buffer_beliefs_equal_fresh_encodings_of_each_trial_prefix_before_and_after_a_vae_update(
+        pendulum, reencode_rows):
+    method, venv, buffer = _sac_buffer(pendulum, 1000)
+    buffer.reencode_rows = reencode_rows
+    o, steps = pendulum[1].obs_dim, 470  # two envs, each a whole trial (400 steps) and the start of the next
+    seen, trials = _fill(venv, buffer, steps, seed=6)
+    # what the policy saw when acting is what is stored, bit for bit, and it is each prefix's belief
+    assert np.array_equal(buffer.belief[:steps], np.stack([s[0][:, o:] for s in seen]))
+    assert np.array_equal(buffer.next_belief[:steps], np.stack([s[1][:, o:] for s in seen]))
+    before, after = _from_scratch(method.vae.encoder, trials)
+    assert np.allclose(buffer.belief[:steps], before, atol=1e-5)
+    assert np.allclose(buffer.next_belief[:steps], after, atol=1e-5)
+    assert len(method.store) == 2 and method.train_vae()  # a real VAE update
+    pos, env = np.repeat(np.arange(steps), 2), np.tile([0, 1], steps)
+    got_before, got_after = buffer.beliefs(pos, env)
+    assert buffer.belief_version == method.vae.encoder.version == SMALL.updates
+    new_before, new_after = _from_scratch(method.vae.encoder, trials)
+    assert not np.allclose(new_after, after, atol=1e-3)  # the update did change the beliefs
+    assert np.allclose(got_before, new_before.reshape(-1, new_before.shape[-1]), atol=1e-5)
+    assert np.allclose(got_after, new_after.reshape(-1, new_after.shape[-1]), atol=1e-5)
+
+
+def test_sac_buffer_beliefs_survive_a_checkpoint_and_follow_the_resumed_encoder(pendulum, tmp_path, monkeypatch):
+    method, venv, buffer = _sac_buffer(pendulum, 1000)
+    _fill(venv, buffer, 420, seed=7)
+    method.train_vae()
+    pos, env = np.arange(420), np.zeros(420, dtype=np.int64)
+    kept = buffer.beliefs(pos, env)  # re-encoded with the updated VAE
+    save_to_pkl(tmp_path / "replay_buffer.pkl", buffer)
+    torch.save(method.state_dict(), tmp_path / "method.pt")
+    resumed = VariBAD(SMALL, spec=pendulum[1], seed=9)
+    resumed.load_state_dict(torch.load(tmp_path / "method.pt", weights_only=False))
+    loaded = load_from_pkl(tmp_path / "replay_buffer.pkl")
+    assert loaded.encoder is None  # never pickled
+    loaded.encoder = resumed.vae.encoder
+    with monkeypatch.context() as patch:  # the checkpointed beliefs are current: nothing is re-encoded
+        patch.setattr(BeliefReplayBuffer, "reencode", lambda self: pytest.fail("re-encoded a current buffer"))
+        for got, want in zip(loaded.beliefs(pos, env), kept, strict=True):
+            assert np.array_equal(got, want)
+    resumed.store.add(np.random.default_rng(8).normal(size=(30, pendulum[1].transition_dim)).astype(np.float32))
+    assert resumed.train_vae()  # the resumed VAE's next update re-encodes the loaded buffer with its weights
+    rows, _ = loaded._windows(np.array([399]), np.array([0]), np.array([400]))
+    with torch.no_grad():
+        direct = resumed.vae.encoder.flat_beliefs(torch.as_tensor(rows))[0].numpy()
+    assert np.allclose(loaded.beliefs(pos[:400], env[:400])[1], direct[1:], atol=1e-5)

@@ -140,67 +140,82 @@ class BeliefObservation(HistoryVecEnv):
 
 
 class BeliefReplayBuffer(WindowReplayBuffer):
-    """SAC's replay buffer for VariBAD: s, a, r, s' and the transition's position in its trial, stored once.
+    """SAC's replay buffer for VariBAD: s, a, r, s', the transition's position in its trial and its two beliefs.
 
-    Sampled transitions get the beliefs of the *current* encoder (``self.encoder``, set by ``VAECallback``
-    at the start of learning and never pickled) over their stored trial prefix. The encoder only changes
-    at VAE updates (``encoder.version``), so each re-encoded belief is cached with that version: a sampled
-    transition whose cache is stale has its trial prefix rebuilt from the stored rows of its env and
-    re-encoded in one GRU pass, which refreshes the cache of every transition of that prefix. Memory per
-    transition: the stored transition, two counters and one belief (2 x latent_dim), whatever the trial
+    ``add`` keeps the beliefs the policy saw when acting: the one before the transition (with s) and the one
+    after it (with s'), so sampling a batch is an index lookup. The encoder only changes at VAE updates
+    (``encoder.version``); the first batch sampled after one re-encodes the whole buffer with the *current*
+    encoder (``self.encoder``, set by ``VAECallback`` at the start of learning and never pickled): one GRU
+    unroll over every stored trial at once, in chunks of at most ``reencode_rows`` padded rows. A trial whose
+    first transitions the ring has overwritten is re-encoded from its oldest stored one. Memory per
+    transition: the stored transition, two counters and two beliefs (2 x 2 x latent_dim), whatever the trial
     length ``layout.length``.
     """
 
     encoder: BeliefEncoder | None = None
 
-    def __init__(self, *args: Any, layout: WindowLayout, latent_dim: int, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, layout: WindowLayout, latent_dim: int, reencode_rows: int = 1 << 15,
+                 **kwargs: Any) -> None:
         super().__init__(*args, layout=layout, **kwargs)
-        self.belief_cache = np.zeros((self.buffer_size, self.n_envs, 2 * latent_dim), dtype=np.float32)
-        self.cache_version = np.full((self.buffer_size, self.n_envs), -1, dtype=np.int64)
+        self.reencode_rows = reencode_rows
+        self.belief = np.zeros((self.buffer_size, self.n_envs, 2 * latent_dim), dtype=np.float32)
+        self.next_belief = np.zeros_like(self.belief)
+        self.belief_version = -1  # the encoder version of the stored beliefs; -1: not known
 
     def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
             infos: list[dict[str, Any]]) -> None:
+        if self.pos == 0 and not self.full:  # an empty buffer takes the acting encoder's version
+            self.belief_version = -1 if self.encoder is None else int(self.encoder.version)
         prefix = np.array([int(info.get("trial_step", 0)) for info in infos], dtype=np.int32)
         self.window_count[self.pos] = np.minimum(prefix, self.layout.length - 1)
-        self.cache_version[self.pos] = -1
         o = self.layout.obs_dim
-        states = np.asarray(obs).reshape(self.n_envs, -1)[:, :o]
-        next_states = np.asarray(next_obs).reshape(self.n_envs, -1)[:, :o]
-        ReplayBuffer.add(self, states, next_states, action, reward, done, infos)
+        obs, next_obs = np.asarray(obs).reshape(self.n_envs, -1), np.asarray(next_obs).reshape(self.n_envs, -1)
+        self.belief[self.pos], self.next_belief[self.pos] = obs[:, o:], next_obs[:, o:]
+        ReplayBuffer.add(self, obs[:, :o], next_obs[:, :o], action, reward, done, infos)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state.pop("encoder", None)
         return state
 
-    def _refresh(self, pos: np.ndarray, env: np.ndarray, count: np.ndarray, version: int) -> None:
-        """Re-encode, per (trial, env), the prefix through the latest sampled position of that trial."""
-        start = (pos - count) % self.buffer_size
-        keys = np.unique(np.stack([start, env]), axis=1)
-        last = np.array([pos[(start == s) & (env == e)].max() for s, e in keys.T])
-        length = (last - keys[0]) % self.buffer_size + 1
-        rows, _ = self._windows(last, keys[1], length)
-        with torch.no_grad():
-            beliefs = self.encoder.flat_beliefs(torch.as_tensor(rows[:, : int(length.max())])).numpy()
-        for i, (s, e) in enumerate(keys.T):
-            where = (s + np.arange(length[i])) % self.buffer_size
-            self.belief_cache[where, e] = beliefs[i, 1: length[i] + 1]
-            self.cache_version[where, e] = version
+    def trials(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(last position, env, length) of every stored trial prefix, oldest stored transition first per env."""
+        n = self.buffer_size if self.full else self.pos
+        order = (self.pos + np.arange(n)) % self.buffer_size if self.full else np.arange(n)
+        starts = self.window_count[order] == 0  # (n, n_envs)
+        starts[:1] = True  # a trial the ring has cut begins at the oldest stored transition
+        first, env = np.nonzero(starts)
+        by_env = np.lexsort((first, env))
+        first, env = first[by_env], env[by_env]
+        end = np.append(first[1:], n)
+        end[np.append(env[1:] != env[:-1], True)] = n
+        return order[end - 1], env, end - first
+
+    @torch.no_grad()
+    def reencode(self) -> None:
+        """Every stored belief from the current encoder over its trial prefix, one chunked GRU unroll."""
+        version = int(self.encoder.version)
+        last, env, length = self.trials()
+        by_length = np.argsort(-length, kind="stable")
+        per_chunk = max(1, self.reencode_rows // self.layout.length)
+        for part in np.array_split(by_length, range(per_chunk, len(by_length), per_chunk)):
+            span = int(length[part].max())
+            rows, mask = self._windows(last[part], env[part], length[part])
+            beliefs = self.encoder.flat_beliefs(torch.as_tensor(rows[:, :span])).numpy()
+            pos = (last[part, None] - length[part, None] + 1 + np.arange(span)) % self.buffer_size
+            valid = mask[:, :span].astype(bool)
+            where = pos[valid], np.broadcast_to(env[part, None], pos.shape)[valid]
+            self.belief[where] = beliefs[:, :-1][valid]
+            self.next_belief[where] = beliefs[:, 1:][valid]
+        self.belief_version = version
 
     def beliefs(self, pos: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Current-encoder beliefs before and after the transitions at (pos, env)."""
         if self.encoder is None:
             raise RuntimeError("BeliefReplayBuffer has no encoder; VariBAD's VAECallback sets it at learn()")
-        version = int(self.encoder.version)
-        # A trial prefix never crosses ``pos`` once the ring has wrapped: its overwritten start drops out.
-        count = np.minimum(self.window_count[pos, env].astype(np.int64), self._stored_before(pos))
-        stale = self.cache_version[pos, env] != version
-        if stale.any():
-            self._refresh(pos[stale], env[stale], count[stale], version)
-        with torch.no_grad():
-            prior = torch.cat(self.encoder.belief(torch.zeros(self.encoder.hidden_size)), -1).numpy()
-        before = np.where((count > 0)[:, None], self.belief_cache[(pos - 1) % self.buffer_size, env], prior)
-        return before, self.belief_cache[pos, env]
+        if self.belief_version != self.encoder.version:
+            self.reencode()
+        return self.belief[pos, env], self.next_belief[pos, env]
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
