@@ -99,6 +99,25 @@ def test_gru_starts_with_the_originals_orthogonal_weights_and_zero_biases(pendul
             assert torch.allclose(gram, torch.eye(len(gram)), atol=1e-5)
 
 
+def test_gru_unroll_gives_nn_grus_outputs_and_gradients(pendulum):
+    _, spec = pendulum
+    torch.manual_seed(4)
+    rnn = BeliefEncoder(spec, latent_dim=3, hidden_size=16).rnn
+    for p in rnn.gru.parameters():  # non-zero biases, so that each one's gradient path is checked
+        torch.nn.init.normal_(p, std=0.5)
+    rows = torch.randn(3, 7, spec.transition_dim)
+    params = [rows.requires_grad_(), *rnn.parameters()]
+    weights = torch.randn(3, 8, 16)  # a loss that weighs every hidden state differently
+    mine = rnn(rows)
+    reference, _ = rnn.gru(rnn.embed(rows))
+    assert torch.equal(mine[:, 0], torch.zeros(3, 16))
+    assert torch.allclose(mine[:, 1:], reference, atol=1e-6)
+    got = torch.autograd.grad((mine * weights).sum(), params)
+    want = torch.autograd.grad((reference * weights[:, 1:]).sum(), params)
+    for g, w in zip(got, want, strict=True):
+        assert torch.allclose(g, w, atol=1e-5), (g - w).abs().max()
+
+
 def test_belief_survives_an_episode_boundary_inside_a_trial_but_not_a_task_change(pendulum):
     sampler, spec = pendulum
     torch.manual_seed(2)
