@@ -9,8 +9,9 @@ Pieces:
 - ``VAECallback``: VAE updates every ``update_every`` env steps during policy learning; after each, the open
   trials of the training env are re-encoded with the new weights (the original's
   ``encode_running_trajectory``), so no carried belief mixes encoder versions.
-- ``BeliefReplayBuffer`` (SAC): stores each transition once with its position in its trial and re-encodes
-  the beliefs of sampled transitions with the *current* encoder over the stored trial prefix.
+- ``BeliefReplayBuffer`` (SAC): stores each transition once with its position in its trial and the beliefs
+  seen when acting; after each VAE update the whole buffer is re-encoded once with the *current* encoder over
+  every stored trial prefix, so a sampled batch is an index lookup.
 """
 
 from __future__ import annotations

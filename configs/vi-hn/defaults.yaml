@@ -13,6 +13,6 @@ presets:
     method: {buffer_trials: 10000, batch_trials: 10, update_every: 200}
   cpu:
     # 8 VAE gradient steps every 400 env steps: 600 in a 30k-step run (EMERALD's ARM gets about 600), about
-    # 0.4 s each on one core (a GRU over 5 trials of 400 steps, forward and backward). Fewer trials per batch
+    # 0.2 s each on one core (a GRU over 5 trials of 400 steps, forward and backward). Fewer trials per batch
     # and a smaller buffer than the paper preset keep it within minutes.
     method: {buffer_trials: 1000, batch_trials: 5, update_every: 400, updates: 8}
