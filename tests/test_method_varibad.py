@@ -388,3 +388,26 @@ def test_sac_buffer_beliefs_survive_a_checkpoint_and_follow_the_resumed_encoder(
     with torch.no_grad():
         direct = resumed.vae.encoder.flat_beliefs(torch.as_tensor(rows))[0].numpy()
     assert np.allclose(loaded.beliefs(pos[:400], env[:400])[1], direct[1:], atol=1e-5)
+
+
+def test_sac_learning_through_vae_updates_stores_the_beliefs_a_fresh_encoding_gives(pendulum):
+    sampler, spec = pendulum
+    torch.manual_seed(6)
+    method = VariBAD(SMALL.model_copy(update={"update_every": 100}), spec=spec, seed=0)
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=1, action_kind="continuous",
+                                        episodes_per_trial=2, seed=4), training=True)
+    agent_cls = plugins.registry().get("agent", "sac")
+    config = agent_cls.config_model(learning_starts=50, batch_size=16, buffer_size=1000, net_arch=[8])
+    agent = agent_cls(config, venv, seed=0, **method.agent_kwargs(AgentInfo("sac", False, ("continuous",))))
+    steps = 650  # VAE calls at steps 400 (the first trial has ended), 500 and 600, then 50 steps of acting
+    agent.learn(steps, method.callbacks())
+    buffer = agent.model.replay_buffer
+    assert method.updates == 3 * SMALL.updates and buffer.belief_version == method.vae.encoder.version
+    assert np.array_equal(buffer.window_count[:steps, 0], np.arange(steps) % 400)
+    rows = transition_rows(buffer.observations[:steps, 0], 2 * buffer.actions[:steps, 0], buffer.rewards[:steps, 0],
+                           buffer.next_observations[:steps, 0], spec)  # Pendulum's actions: 2 x SB3's
+    with torch.no_grad():
+        fresh = [method.vae.encoder.flat_beliefs(torch.as_tensor(rows[None, a:b]))[0].numpy()
+                 for a, b in ((0, 400), (400, steps))]
+    assert np.allclose(buffer.belief[:steps, 0], np.concatenate([f[:-1] for f in fresh]), atol=1e-5)
+    assert np.allclose(buffer.next_belief[:steps, 0], np.concatenate([f[1:] for f in fresh]), atol=1e-5)
