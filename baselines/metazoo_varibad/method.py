@@ -196,6 +196,11 @@ class BeliefReplayBuffer(WindowReplayBuffer):
     def reencode(self) -> None:
         """Every stored belief from the current encoder over its trial prefix, one chunked GRU unroll."""
         version = int(self.encoder.version)
+        if self.full or self.pos:
+            self._reencode_stored()
+        self.belief_version = version
+
+    def _reencode_stored(self) -> None:
         last, env, length = self.trials()
         by_length = np.argsort(-length, kind="stable")
         per_chunk = max(1, self.reencode_rows // self.layout.length)
@@ -208,7 +213,6 @@ class BeliefReplayBuffer(WindowReplayBuffer):
             where = pos[valid], np.broadcast_to(env[part, None], pos.shape)[valid]
             self.belief[where] = beliefs[:, :-1][valid]
             self.next_belief[where] = beliefs[:, 1:][valid]
-        self.belief_version = version
 
     def beliefs(self, pos: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Current-encoder beliefs before and after the transitions at (pos, env)."""
