@@ -411,3 +411,18 @@ def test_sac_learning_through_vae_updates_stores_the_beliefs_a_fresh_encoding_gi
                  for a, b in ((0, 400), (400, steps))]
     assert np.allclose(buffer.belief[:steps, 0], np.concatenate([f[:-1] for f in fresh]), atol=1e-5)
     assert np.allclose(buffer.next_belief[:steps, 0], np.concatenate([f[1:] for f in fresh]), atol=1e-5)
+
+
+def test_sac_buffer_pickled_without_stored_beliefs_gets_them_at_its_first_batch(pendulum):
+    method, venv, buffer = _sac_buffer(pendulum, 1000)
+    _fill(venv, buffer, 60, seed=9)
+    state = buffer.__getstate__()
+    for key in ("belief", "next_belief", "belief_version", "reencode_rows"):  # as pickled by an earlier version
+        del state[key]
+    state.update(belief_cache=np.zeros((buffer.buffer_size, 2, 6), np.float32), cache_version=np.zeros((500, 2)))
+    old = BeliefReplayBuffer.__new__(BeliefReplayBuffer)
+    old.__setstate__(state)
+    old.encoder = method.vae.encoder
+    pos, env = np.arange(60), np.ones(60, dtype=np.int64)
+    for got, want in zip(old.beliefs(pos, env), buffer.beliefs(pos, env), strict=True):
+        assert np.allclose(got, want, atol=1e-5) and np.abs(got).sum() > 0

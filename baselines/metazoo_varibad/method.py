@@ -179,6 +179,15 @@ class BeliefReplayBuffer(WindowReplayBuffer):
         state.pop("encoder", None)
         return state
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A buffer pickled before beliefs were stored per transition gets them at its first sampled batch."""
+        if "belief" not in state:
+            cache = state.pop("belief_cache")
+            state.pop("cache_version", None)
+            state.update(belief=np.zeros_like(cache), next_belief=np.zeros_like(cache), belief_version=-1,
+                         reencode_rows=1 << 15)
+        self.__dict__.update(state)
+
     def trials(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(last position, env, length) of every stored trial prefix, oldest stored transition first per env."""
         n = self.buffer_size if self.full else self.pos
