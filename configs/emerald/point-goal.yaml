@@ -2,7 +2,13 @@
 # except where the task asks otherwise. The task is a 2-D goal, so z is 4-D; the reward -||s + 0.1 a - g|| is a
 # nonlinear function of the abstract state, action and goal, so the reward head is as wide as psi (32, not 8);
 # the context is the last 20 transitions (one episode) and every one of the 21 training goals gets offline data.
+# The reward weight (Table 11's weights are per benchmark) is 30, about 1 / Var(r) of the random-policy data:
+# near the origin -||s - g|| varies by only 0.03 in variance, 65 % of it from the goal, and at weight 1 the
+# ARM learns the reward no better than a goal-blind fit (z task SNR 0.31, z = 0 costs +6 % model loss); at 30
+# z carries the goal (SNR 1.3 at 700 updates, 2.1 at 2100; `python -m metazoo_emerald.diagnose --fit
+# --family point-goal --agnostic`, figures in benchmarks/measurements/emerald-arm-probe-point-goal.md).
 method:
+  reward_weight: 30
   latent_dim: 8
   context_dim: 4
   hidden_dim: 32
@@ -17,6 +23,6 @@ presets:
   paper:
     method: {offline_steps: 50000, epochs: 3000}
   cpu:
-    # Pendulum's cpu preset has ~590 ARM updates (30 epochs over 5k transitions) at a 10x learning rate; here the
-    # same number of updates over 3k transitions (50 epochs) leaves 7k of the family's 10k steps to the policy.
-    method: {offline_steps: 3000, epochs: 50, learning_rate: 0.001}
+    # 3k offline transitions leave 7k of the family's 10k steps to the policy; 150 epochs (~2100 ARM updates,
+    # ~25 CPU-s) at Pendulum's cpu learning rate, because at 50 epochs z's goal read-out is still weak.
+    method: {offline_steps: 3000, epochs: 150, learning_rate: 0.001}
