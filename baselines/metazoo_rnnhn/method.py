@@ -5,33 +5,52 @@ from __future__ import annotations
 
 from typing import Any
 
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.interfaces import AgentInfo, Method
-from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer
+from metazoo.recurrent import CarryLayout, CarryLink, CarryObservation, SequenceReplayBuffer
 from metazoo_rnnhn.config import RNNHNConfig
-from metazoo_rnnhn.networks import RecurrentTaskEncoder, hyper_kwargs
+from metazoo_rnnhn.networks import RecurrentHyperSACPolicy, RecurrentTaskEncoder, hyper_kwargs
+
+#: Hidden-state slots of the observation: the actor's encoder and the critic's (SAC).
+SLOTS = 2
 
 
 class RNNHN(Method):
-    """RNN-HN (Beck et al., 2022): recurrent encoder -> 25-d embedding -> hypernetwork -> base actor / critic."""
+    """RNN-HN (Beck et al., 2022): recurrent encoder -> 25-d embedding -> hypernetwork -> base actor / critic.
+
+    SAC: the encoders' GRU states are carried through the trial while acting and unrolled over sampled
+    chunks when learning (``metazoo.recurrent``); PPO: the GRU reads the last ``history_length``
+    transitions of the trial from a zero state.
+    """
 
     name = "rnn-hn"
     config_model = RNNHNConfig
     config: RNNHNConfig
 
+    @property
+    def layout(self) -> CarryLayout:
+        return CarryLayout.of(self.spec, self.config.history_length, SLOTS, self.config.hidden_size)
+
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        return WindowObservation(venv, self.spec, length=self.config.history_length, reset_on="trial")
+        c = self.config
+        return CarryObservation(venv, self.spec, length=c.history_length, slots=SLOTS, hidden=c.hidden_size,
+                                reset_on="trial")
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
         c = self.config
         kwargs = hyper_kwargs(agent.on_policy, self.spec.obs_dim, c.hyper_layers)
         kwargs["policy_kwargs"].update(
             features_extractor_class=RecurrentTaskEncoder,
-            features_extractor_kwargs={"spec": self.spec, "length": c.history_length,
-                                       "embed_dim": c.task_embed_dim, "hidden_size": c.hidden_size},
+            features_extractor_kwargs={"spec": self.spec, "length": c.history_length, "embed_dim": c.task_embed_dim,
+                                       "hidden_size": c.hidden_size, "slots": SLOTS, "carried": not agent.on_policy},
         )
-        if not agent.on_policy:  # windows rebuilt at sample time; actor and critic each train their own GRU
-            kwargs["algo_kwargs"].update(replay_buffer_class=WindowReplayBuffer,
-                                         replay_buffer_kwargs={"layout": WindowLayout.of(self.spec, c.history_length)})
+        if not agent.on_policy:  # actor and critic each train their own encoder, over sampled chunks of trials
+            kwargs["algo_kwargs"].update(policy=RecurrentHyperSACPolicy, replay_buffer_class=SequenceReplayBuffer,
+                                         replay_buffer_kwargs={"layout": self.layout, "chunk_length": c.sequence_length,
+                                                               "burn_in": c.burn_in})
         return kwargs
+
+    def callbacks(self) -> list[BaseCallback]:
+        return [CarryLink()]

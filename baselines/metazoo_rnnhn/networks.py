@@ -33,7 +33,8 @@ from torch import nn
 
 from metazoo.errors import ConfigError
 from metazoo.interfaces import EnvSpec
-from metazoo.sequences import WindowCritic, WindowLayout
+from metazoo.recurrent import CarryLayout, CarrySACPolicy, RecurrentFeatures
+from metazoo.sequences import WindowCritic
 
 LayerInit = Callable[[nn.Linear, bool], None]
 
@@ -95,24 +96,42 @@ class HyperNetwork(nn.Module):
             params.append((flat[:, : o * i].reshape(-1, o, i), flat[:, o * i:]))
         return params
 
-    def forward(self, x: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, embedding: torch.Tensor, *, frozen: bool = False) -> torch.Tensor:
         """The generated base net on ``x``: the same numbers as applying ``base_parameters``, faster.
 
-        A head is linear in the trunk's output f: W(f)[o, i] = sum_k A[o, i, k] f_k + a[o, i] (and likewise
-        the bias), so W(f) h = A (h outer f) + a h. That is one dense matmul per layer instead of writing
-        out a weight matrix per sample and a batched matrix-vector product (about 2.5x faster, forward and
-        backward, for a 64 x 64 layer and a 25-d embedding on one core).
+        ``frozen``: the generated weights are constants (no gradient to the hypernetwork or the embedding),
+        for SAC's actor loss, which needs dQ/da only.
         """
         f = self.trunk(embedding)
+        if frozen:
+            f = f.detach()
         h = x
         for k, (head, (o, i)) in enumerate(zip(self.heads, self.shapes, strict=True)):
-            weight, bias = head.weight, head.bias
-            outer = (h[:, :, None] * f[:, None, :]).flatten(1)  # (B, i * width)
-            h = (outer @ weight[: o * i].reshape(o, -1).T + h @ bias[: o * i].reshape(o, i).T
-                 + f @ weight[o * i:].T + bias[o * i:])
+            weight, bias = (head.weight.detach(), head.bias.detach()) if frozen else (head.weight, head.bias)
+            h = self._layer(h, f, weight, bias, o, i)
             if k < len(self.shapes) - 1:
                 h = self.activation(h)
         return h
+
+    @staticmethod
+    def _layer(h: torch.Tensor, f: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, o: int,
+               i: int) -> torch.Tensor:
+        """One generated layer, ``W(f) h + b(f)``, in the cheaper of two contraction orders.
+
+        A head is linear in the trunk's output f: W(f)[o, i] = sum_k A[o, i, k] f_k + a[o, i]. Either order
+        costs B x o x i x width multiply-adds; they differ in the intermediate they write: per-sample weights
+        W(f) (B, o, i) then a batched matrix-vector product, or the outer product h x f (B, i x width) then
+        one dense matmul with A. The smaller intermediate is faster on a CPU: per-sample weights for layers
+        with at most ``width`` outputs (the output layers), the outer product for the hidden layers
+        (2.5x faster than per-sample weights, forward and backward, for a 64 x 64 layer and a 25-d embedding).
+        """
+        width = f.shape[1]
+        out_bias = f @ weight[o * i:].T + bias[o * i:]
+        if o <= width:
+            generated = (f @ weight[: o * i].T + bias[: o * i]).reshape(-1, o, i)
+            return torch.bmm(generated, h[:, :, None])[..., 0] + out_bias
+        outer = (h[:, :, None] * f[:, None, :]).flatten(1)  # (B, i * width)
+        return outer @ weight[: o * i].reshape(o, -1).T + h @ bias[: o * i].reshape(o, i).T + out_bias
 
 
 class HyperHead(nn.Module):
@@ -130,9 +149,9 @@ class HyperHead(nn.Module):
         self.state_dim, self.features_dim = state_dim, features_dim
         self.net = HyperNetwork(state_dim + extra_dim, features_dim - state_dim, hidden, out_dim, **kwargs)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, *, frozen: bool = False) -> torch.Tensor:
         base_in = torch.cat([x[:, : self.state_dim], x[:, self.features_dim:]], dim=1)
-        return self.net(base_in, x[:, self.state_dim: self.features_dim])
+        return self.net(base_in, x[:, self.state_dim: self.features_dim], frozen=frozen)
 
 
 class HyperExtractor(nn.Module):
@@ -221,6 +240,19 @@ class HyperCritic(WindowCritic):
             self.add_module(f"qf{idx}", q)  # replaces the plain MLP registered under this name
             self.q_networks.append(q)
 
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Q values; for actions that carry a gradient (SAC's actor loss) the generated weights are constants.
+
+        That loss uses dQ/da only: the gradients it would leave on the critic's hypernetwork and extractor
+        are discarded by the critic's next ``zero_grad``, so the update is the same and the backward pass
+        skips the heads. A critic that shares its extractor with the actor keeps SB3's behaviour.
+        """
+        frozen = actions.requires_grad and not self.share_features_extractor
+        with torch.set_grad_enabled(not (frozen or self.share_features_extractor) and torch.is_grad_enabled()):
+            features = self.extract_features(obs, self.features_extractor)
+        qvalue_input = torch.cat([features, actions], dim=1)
+        return tuple(q_net(qvalue_input, frozen=frozen) for q_net in self.q_networks)
+
 
 class HyperSACPolicy(SACPolicy):
     """SAC policy with ``HyperActor`` and ``HyperCritic`` (kwargs ``state_dim``, ``hyper_layers``)."""
@@ -245,23 +277,33 @@ def hyper_kwargs(on_policy: bool, state_dim: int, hyper_layers: Sequence[int]) -
             "policy_kwargs": {"state_dim": state_dim, "hyper_layers": list(hyper_layers)}}
 
 
-class RecurrentTaskEncoder(BaseFeaturesExtractor):
-    """RNN-HN's encoder: VariBAD's GRU body over the windowed history, then a linear + tanh task embedding.
+class RecurrentHyperSACPolicy(CarrySACPolicy, HyperSACPolicy):
+    """``HyperSACPolicy`` whose encoders carry their GRU states (``metazoo.recurrent``): RNN-HN with SAC."""
 
-    Reads ``[s | window | mask]`` (metazoo.sequences.WindowLayout) and returns ``[s | e]``, e in (-1, 1)^25
-    (the original policy's ``latent_encoder``, a linear layer and its tanh activation); trained by the RL
-    loss through the hypernetwork.
+
+class RecurrentTaskEncoder(RecurrentFeatures):
+    """RNN-HN's encoder: VariBAD's GRU body over the trial's transitions, then a linear + tanh task embedding.
+
+    Returns ``[s | e]``, e in (-1, 1)^25 (the original policy's ``latent_encoder``, a linear layer and its
+    tanh activation); trained by the RL loss through the hypernetwork. At step t the GRU reads the
+    transition before s_t (a zero row at the trial's first step), so h_t summarises the trial so far.
+    Reads a ``CarryLayout`` observation (``slots`` hidden states) or a sequence batch; ``carried=False``
+    (PPO) reads the window.
     """
 
     def __init__(self, observation_space: gym.spaces.Box, *, spec: EnvSpec, length: int, embed_dim: int = 25,
-                 hidden_size: int = 128) -> None:
-        super().__init__(observation_space, features_dim=spec.obs_dim + embed_dim)
-        self.layout = WindowLayout.of(spec, length)
+                 hidden_size: int = 128, slots: int = 2, carried: bool = False) -> None:
+        super().__init__(observation_space, layout=CarryLayout.of(spec, length, slots, hidden_size),
+                         features_dim=spec.obs_dim + embed_dim, carried=carried)
         self.rnn = TransitionGRU(spec, hidden_size=hidden_size)
         self.embed = nn.Linear(hidden_size, embed_dim)
 
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        state, window, mask = self.layout.split(observations)
-        count = mask.sum(1).round().long()
-        hidden = self.rnn(window[:, : max(int(count.max()), 1)])[torch.arange(len(count)), count]
+    @property
+    def gru(self) -> nn.GRU:  # type: ignore[override]
+        return self.rnn.gru
+
+    def inputs(self, state: torch.Tensor, prev: torch.Tensor) -> torch.Tensor:
+        return self.rnn.embed(prev)
+
+    def readout(self, hidden: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         return torch.cat([state, torch.tanh(self.embed(hidden))], dim=1)
