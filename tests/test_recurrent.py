@@ -1,0 +1,205 @@
+"""Carried GRU states and sequence replay (metazoo.recurrent), with RMF-RL's and RNN-HN's extractors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from metazoo_agents.agent import SACAgent
+from metazoo_rmf.config import RMFConfig
+from metazoo_rmf.method import RMF
+from metazoo_rmf.networks import RecurrentExtractor
+from metazoo_rnnhn.config import RNNHNConfig
+from metazoo_rnnhn.method import RNNHN
+from metazoo_rnnhn.networks import RecurrentTaskEncoder
+
+from metazoo.interfaces import AgentInfo, EnvSpec
+from metazoo.recurrent import ACTOR_SLOT, CRITIC_SLOT, CarryLayout, SequenceReplayBuffer, find_carry_env
+from metazoo.testing import fake_spec, fake_vec_env, small_agent_config
+
+HORIZON, TRIAL = 8, 2  # the fake env's episodes, two per trial: 16 steps
+RMF_SMALL = RMFConfig(window_length=2 * HORIZON * TRIAL, sequence_length=5, burn_in=3, hidden_size=8,
+                      action_embedding=4, reward_embedding=4, obs_embedding=4, episodes_per_trial=TRIAL)
+RNNHN_SMALL = RNNHNConfig(history_length=2 * HORIZON * TRIAL, sequence_length=5, burn_in=3, hidden_size=8,
+                          task_embed_dim=5, episodes_per_trial=TRIAL)
+
+
+class SpyBuffer(SequenceReplayBuffer):
+    """Remembers the observations it was given, by position, to compare sampled chunks with acting."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.seen: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:
+        self.seen[self.pos] = (np.array(obs, copy=True), np.array(next_obs, copy=True))
+        super().add(obs, next_obs, action, reward, done, infos)
+
+
+def _sac(method, steps: int, *, spy: bool = False) -> SACAgent:
+    """A SAC agent of ``method`` that took ``steps`` random-action steps (no update: the weights stay as built)."""
+    extra = method.agent_kwargs(AgentInfo.of(SACAgent))
+    if spy:
+        extra["algo_kwargs"]["replay_buffer_class"] = SpyBuffer
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2, episodes_per_trial=TRIAL), training=True)
+    agent = SACAgent(small_agent_config(SACAgent, learning_starts=10_000, batch_size=8), venv, seed=0, **extra)
+    agent.learn(steps, method.callbacks())
+    return agent
+
+
+def _window_twin(extractor):
+    """The same network reading the window (the GRU unrolled from zero over the trial so far)."""
+    twin = extractor.__class__.__new__(extractor.__class__)
+    twin.__dict__.update(extractor.__dict__)
+    twin.carried = False
+    return twin
+
+
+METHODS = [pytest.param(RMF, RMF_SMALL, id="rmf"), pytest.param(RNNHN, RNNHN_SMALL, id="rnn-hn")]
+
+
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_the_state_carried_while_training_equals_an_unroll_from_the_trials_start(method_cls, config):
+    torch.manual_seed(0)
+    agent = _sac(method_cls(config, spec=fake_spec()), 3 * HORIZON * TRIAL + 5)  # into the fourth trial
+    env = find_carry_env(agent.model.get_env())
+    assert env is not None and env.carrier is not None
+    obs = torch.as_tensor(agent.model._last_obs)
+    policy = agent.model.policy
+    with torch.no_grad():
+        for extractor, slot in ((policy.actor.features_extractor, ACTOR_SLOT),
+                                (policy.critic.features_extractor, CRITIC_SLOT)):
+            assert extractor.slot == slot
+            carried, unrolled = extractor(obs), _window_twin(extractor)(obs)
+            assert torch.allclose(carried, unrolled, atol=1e-5)
+            assert not torch.allclose(extractor.layout.hidden_part(obs)[:, slot], torch.zeros(1))
+
+
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_the_state_carried_through_predict_equals_an_unroll_and_resets_with_the_trial(method_cls, config):
+    torch.manual_seed(1)
+    method = method_cls(config, spec=fake_spec())
+    agent = _sac(method, 16)
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2, episodes_per_trial=TRIAL, seed=5), training=False)
+    extractor = agent.model.policy.actor.features_extractor
+    hidden = config.hidden_size
+    obs, state, starts = venv.reset(), None, np.ones(2, dtype=bool)
+    for t in range(2 * HORIZON * TRIAL + 3):  # two trials and a bit: the state must restart at each trial
+        assert not obs[:, -2 * hidden:].any()  # an evaluation env carries nothing itself
+        actions, state = agent.predict(obs, state, starts, deterministic=True)
+        with torch.no_grad():
+            flat = torch.as_tensor(obs)
+            unrolled = extractor.cell(*_last_input(extractor, flat))
+        assert np.allclose(state[:, :hidden], unrolled.numpy(), atol=1e-5), t
+        obs, _, starts, _ = venv.step(actions)
+
+
+def _last_input(extractor, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The input of the current step and the state before it, the latter from an unroll over the window."""
+    layout = extractor.layout.window
+    state, window, mask = layout.split(extractor.layout.window_part(flat))
+    count = mask.sum(1).round().long()
+    rows = torch.cat([torch.zeros_like(window[:, :1]), window], dim=1)
+    obs = torch.cat([window[..., : layout.obs_dim], state[:, None]], dim=1)
+    before = []
+    for i, n in enumerate(count.tolist()):
+        h = torch.zeros(1, extractor.gru.hidden_size)
+        for k in range(n):  # steps 0 .. n-1 of the trial, each from its own observation and the row before it
+            h = extractor.cell(extractor.inputs(obs[i, k][None], rows[i, k][None]), h)
+        before.append(h[0])
+    last = rows[torch.arange(len(flat)), count]
+    return extractor.inputs(state, last), torch.stack(before)
+
+
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_sampled_chunks_give_the_features_seen_while_acting(method_cls, config):
+    torch.manual_seed(2)
+    agent = _sac(method_cls(config, spec=fake_spec()), 40, spy=True)
+    buffer = agent.model.replay_buffer
+    policy = agent.model.policy
+    start, envs = np.arange(buffer.pos), np.zeros(buffer.pos, dtype=np.int64)
+    pos, _, loss = buffer.chunks(start, envs)
+    batch = buffer.samples(start, envs)
+    obs = np.concatenate([buffer.seen[int(p)][0][0:1] for p in pos[loss]])
+    next_obs = np.concatenate([buffer.seen[int(p)][1][0:1] for p in pos[loss]])
+    with torch.no_grad():
+        for extractor in (policy.actor.features_extractor, policy.critic.features_extractor,
+                          policy.critic_target.features_extractor):
+            assert torch.allclose(extractor(batch.observations), extractor(torch.as_tensor(obs)), atol=1e-5)
+            assert torch.allclose(extractor(batch.next_observations), extractor(torch.as_tensor(next_obs)),
+                                  atol=1e-5)
+    assert batch.actions.shape == (int(loss.sum()), 1) == batch.rewards.shape
+    expected = np.stack([buffer.rewards[int(p), 0] for p in pos[loss]])
+    assert np.allclose(batch.rewards[:, 0].numpy(), expected)
+
+
+def _synthetic_buffer(trials: list[int], size: int, chunk: int, burn_in: int) -> tuple[SequenceReplayBuffer,
+                                                                                        np.ndarray]:
+    """A one-env buffer fed trials of the given lengths; the state's first entry is the trial's number."""
+    spec = EnvSpec(obs_dim=2, action_dim=1, action_kind="continuous", horizon=100)
+    layout = CarryLayout.of(spec, 1, 2, 3)
+    buffer = SequenceReplayBuffer(size, layout.space(), _box(), n_envs=1, layout=layout, chunk_length=chunk,
+                                  burn_in=burn_in)
+    trial_of = []
+    for number, length in enumerate(trials):
+        for t in range(length):
+            window = np.zeros((1, 1, spec.transition_dim), dtype=np.float32)
+            mask = np.full((1, 1), float(t > 0), dtype=np.float32)
+            obs = layout.window.join(np.array([[number, t]]), window, mask)
+            obs = np.concatenate([obs, np.full((1, 6), len(trial_of), dtype=np.float32)], axis=1)
+            buffer.add(obs, obs, np.zeros((1, 1)), np.array([float(len(trial_of))]), np.array([t == length - 1]),
+                       [{}])
+            trial_of.append(number)
+    return buffer, np.array(trial_of)
+
+
+def _box():
+    import gymnasium as gym
+
+    return gym.spaces.Box(-1, 1, shape=(1,), dtype=np.float32)
+
+
+@pytest.mark.parametrize("size", [64, 23])  # a buffer that holds everything, and one whose ring has wrapped
+def test_chunks_stay_in_one_trial_and_the_masks_are_right(size):
+    lengths = [3, 9, 1, 12, 6, 2, 10]
+    chunk, burn_in = 4, 3
+    buffer, trial_of = _synthetic_buffer(lengths, size, chunk, burn_in)
+    total = len(trial_of)
+    stored = np.arange(total)[-size:]  # absolute step numbers the ring still holds
+    held = {int(s) % size: int(s) for s in stored}
+    for p in range(min(size, total)):
+        pos, valid, loss = buffer.chunks(np.array([p]), np.array([0]))
+        steps = np.array([held.get(int(q), -1) for q in pos[0]])
+        start = held[p]
+        trial = trial_of[start]
+        assert valid[0, 0] and all(trial_of[s] == trial for s in steps[valid[0]])  # one trial, all of it stored
+        first = start - int(np.argmax(loss[0]))  # where the sequence begins: the burn-in before the chunk
+        assert steps[0] == first and np.array_equal(steps[valid[0]], np.arange(first, first + valid[0].sum()))
+        trial_start = max(int(np.flatnonzero(trial_of == trial)[0]), int(stored[0]))
+        assert first == max(start - burn_in, trial_start)
+        trial_end = min(int(np.flatnonzero(trial_of == trial)[-1]), total - 1)
+        assert valid[0].sum() == trial_end - first + 1 or valid[0].all()
+        assert np.array_equal(steps[loss[0]], np.arange(start, min(start + chunk, trial_end + 1)))
+    batch = buffer.samples(np.arange(min(size, total)), np.zeros(min(size, total), dtype=np.int64))
+    parts = buffer.sequence.split(batch.observations)
+    assert torch.equal(parts.loss, torch.as_tensor(buffer.chunks(np.arange(min(size, total)),
+                                                                 np.zeros(min(size, total), dtype=np.int64))[2]))
+    # The stored hidden state handed over is the one at each sequence's first step; rewards are the loss steps'.
+    firsts = [held.get(int(q)) for q in buffer.chunks(np.arange(min(size, total)),
+                                                      np.zeros(min(size, total), dtype=np.int64))[0][:, 0]]
+    assert np.allclose(parts.hidden[:, 0, 0].numpy(), firsts)
+    assert len(batch.rewards) == int(parts.loss.sum()) and not parts.next_step
+    assert buffer.sequence.split(batch.next_observations).next_step
+
+
+def test_rnnhn_encoder_reads_only_the_history_before_the_current_state():
+    spec = fake_spec()
+    layout = CarryLayout.of(spec, 4, 2, 8)
+    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=5, hidden_size=8, carried=False)
+    extractor = RecurrentExtractor(layout.space(), layout=layout, carried=False, hidden_size=8, action_embedding=4,
+                                   reward_embedding=4, obs_embedding=4)
+    state = torch.randn(1, spec.obs_dim)
+    prev = torch.randn(1, spec.transition_dim)
+    # RNN-HN's step input is the transition before s_t alone; RMF-RL's also reads s_t.
+    assert torch.equal(encoder.inputs(state, prev), encoder.inputs(torch.randn(1, spec.obs_dim), prev))
+    assert not torch.equal(extractor.inputs(state, prev), extractor.inputs(torch.randn(1, spec.obs_dim), prev))
