@@ -86,15 +86,13 @@ def test_gru_reads_prev_action_prev_reward_and_observation_up_to_the_current_ste
         acts.append(action[0])
         rews.append(reward[0])
     flat = torch.as_tensor(obs)
-    prev_a, prev_r, seq_obs, count = extractor.sequences(flat)
-    assert int(count) == 3
-    assert np.allclose(seq_obs[0, :4].numpy(), np.stack(raw))  # o_0 .. o_3, the current one last
-    assert np.allclose(prev_a[0, :4].numpy(), np.vstack([np.zeros((1, a_dim)), *acts]))
-    assert np.allclose(prev_r[0, :4, 0].numpy(), [0.0, *rews])
-    # The features depend on the valid prefix only: the GRU run on the 4 real steps alone gives the same.
+    seq_obs = torch.as_tensor(np.stack(raw))[None]  # o_0 .. o_3, the current one last
+    prev_a = torch.as_tensor(np.vstack([np.zeros((1, a_dim)), *acts]), dtype=torch.float32)[None]
+    prev_r = torch.as_tensor([0.0, *rews], dtype=torch.float32)[None, :, None]
+    # PPO's features: the GRU from a zero state over (0, 0, o_0), (a_0, r_0, o_1), ..., ending at o_3.
     with torch.no_grad():
         inputs = torch.cat([extractor.embed_action(prev_a), extractor.embed_reward(prev_r),
-                            extractor.embed_obs(seq_obs)], dim=-1)[:, :4]
+                            extractor.embed_obs(seq_obs)], dim=-1)
         _, h = extractor.gru(inputs)
         assert torch.allclose(extractor(flat)[:, :SMALL.hidden_size], h[-1], atol=1e-6)
 

@@ -12,6 +12,7 @@ from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperNetwork, HyperSA
 from torch import nn
 
 from metazoo.interfaces import AgentInfo, EnvSpec
+from metazoo.recurrent import SequenceReplayBuffer
 from metazoo.sequences import WindowLayout
 from metazoo.testing import check_method
 from tests.test_method_varibad import run_smoke
@@ -47,6 +48,55 @@ def test_batched_generated_layers_equal_a_loop_of_plain_linear_layers(trunk):
     (w1, b1), (w2, b2) = hn.base_parameters(e)
     loop = torch.stack([w2[i] @ torch.tanh(w1[i] @ x[i] + b1[i]) + b2[i] for i in range(6)])
     assert torch.allclose(hn(x, e), loop, atol=1e-5)
+
+
+@pytest.mark.parametrize(("hidden", "width"), [([16, 3], 4), ([2, 30], 25)])
+def test_both_contraction_orders_equal_per_sample_weights(hidden, width):
+    torch.manual_seed(6)  # hidden layers wider and narrower than the embedding: both orders of _layer run
+    hn = HyperNetwork(3, width, hidden, 2)
+    with torch.no_grad():
+        for head in hn.heads:
+            head.weight.normal_()
+    x, e = torch.randn(5, 3), torch.randn(5, width)
+    h = x
+    for k, (w, b) in enumerate(hn.base_parameters(e)):
+        h = torch.bmm(w, h[:, :, None])[..., 0] + b
+        h = torch.relu(h) if k < len(hidden) else h
+    assert torch.allclose(hn(x, e), h, atol=1e-4, rtol=1e-4)
+
+
+def test_frozen_generated_weights_keep_values_and_da_gradients_and_skip_the_heads():
+    torch.manual_seed(5)
+    hn = HyperNetwork(4, 6, [9, 30], 1)
+    with torch.no_grad():
+        for head in hn.heads:
+            head.weight.normal_()
+    x, e = torch.randn(7, 4, requires_grad=True), torch.randn(7, 6, requires_grad=True)
+    free = hn(x, e)
+    (grad_free,) = torch.autograd.grad(free.sum(), x)
+    x2 = x.detach().clone().requires_grad_()
+    frozen = hn(x2, e, frozen=True)
+    frozen.sum().backward()
+    assert torch.allclose(free, frozen) and torch.allclose(x2.grad, grad_free, atol=1e-5)
+    assert e.grad is None and all(p.grad is None for p in hn.parameters())
+
+
+def test_sac_actor_loss_q_values_use_frozen_heads_with_the_same_action_gradient():
+    torch.manual_seed(7)
+    obs_space, act_space = _spaces(3, 4)
+    sac = HyperSACPolicy(obs_space, act_space, lambda _: 1e-3, net_arch=[8], state_dim=3)
+    with torch.no_grad():
+        for head in sac.critic.qf0.net.heads:
+            head.weight.normal_()
+    obs, actions = torch.randn(5, 7), torch.randn(5, 1, requires_grad=True)
+    q_pi = sac.critic(obs, actions)[0]
+    q_pi.sum().backward()
+    assert all(p.grad is None for p in sac.critic.parameters())
+    a2 = actions.detach().clone().requires_grad_()
+    plain = sac.critic.qf0(torch.cat([sac.critic.extract_features(obs, sac.critic.features_extractor), a2], 1))
+    plain.sum().backward()
+    assert torch.allclose(q_pi, plain) and torch.allclose(actions.grad, a2.grad, atol=1e-6)
+    assert any(p.grad is not None for p in sac.critic.qf0.parameters())
 
 
 def _spaces(obs_dim: int, embed: int):
@@ -103,7 +153,7 @@ def test_task_embedding_is_a_tanh_of_the_gru_state_bounded_in_minus_one_one():
         obs = torch.as_tensor(layout.join(np.random.randn(64, 3), 3 * np.random.randn(64, 4, spec.transition_dim),
                                           np.ones((64, 4))))
         state, window, mask = layout.split(obs)
-        pre = encoder.embed(encoder.rnn(window)[:, -1])
+        pre = encoder.embed(encoder.rnn(torch.cat([torch.zeros_like(window[:, :1]), window], 1))[:, -1])
         features = encoder(obs)
     embedding = features[:, 3:]
     assert pre.abs().max() > 5 and embedding.shape == (64, 25)
@@ -122,8 +172,11 @@ def test_method_wiring_per_agent():
     ppo = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))
     sac = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))
     assert ppo["algo_kwargs"]["policy"] is HyperActorCriticPolicy and "replay_buffer_class" not in ppo["algo_kwargs"]
-    assert sac["algo_kwargs"]["policy"] is HyperSACPolicy
-    assert sac["algo_kwargs"]["replay_buffer_kwargs"]["layout"].length == 6
+    assert issubclass(sac["algo_kwargs"]["policy"], HyperSACPolicy)
+    assert sac["algo_kwargs"]["replay_buffer_class"] is SequenceReplayBuffer
+    assert sac["algo_kwargs"]["replay_buffer_kwargs"]["chunk_length"] == SMALL.sequence_length
+    assert sac["policy_kwargs"]["features_extractor_kwargs"]["carried"]
+    assert not ppo["policy_kwargs"]["features_extractor_kwargs"]["carried"]
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])

@@ -203,3 +203,30 @@ def test_rnnhn_encoder_reads_only_the_history_before_the_current_state():
     # RNN-HN's step input is the transition before s_t alone; RMF-RL's also reads s_t.
     assert torch.equal(encoder.inputs(state, prev), encoder.inputs(torch.randn(1, spec.obs_dim), prev))
     assert not torch.equal(extractor.inputs(state, prev), extractor.inputs(torch.randn(1, spec.obs_dim), prev))
+
+
+@pytest.mark.parametrize("agent", ["sac", "ppo"])
+@pytest.mark.parametrize(("method", "sets"), [
+    ("rmf", ["method.window_length=4", "method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
+    ("rnn-hn", ["method.history_length=4", "method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
+])
+def test_train_evaluate_and_resume_on_pendulum(tmp_path, method, sets, agent):
+    import json
+
+    import yaml
+    from conftest import smoke_train
+
+    from metazoo.cli import main
+
+    run = tmp_path / "r"
+    smoke_train(run, method, agent, "pendulum", *sets, "experiment.checkpoint_every=200")
+    (run / "results.json").unlink()
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    config["experiment"]["total_steps"] = 600
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    results = json.loads((run / "results.json").read_text())
+    assert results["env_steps"]["policy"] == 600
+    assert main(["evaluate", str(run), "--quiet"]) == 0
+    again = json.loads((run / "evaluation.json").read_text())
+    assert all(np.isfinite(r["mean"]) for r in again["regimes"].values())
