@@ -37,10 +37,11 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import ReplayBuffer, RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.type_aliases import ReplayBufferSamples, RolloutBufferSamples
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from torch import nn
 
@@ -383,7 +384,40 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         return self.readout(out[torch.arange(len(out), device=out.device), count], state)
 
 
-class CarrySACPolicy:
+class _Carrier:
+    """What SAC's and PPO's carrying policies share: ``carry`` for ``CarryObservation``, and ``predict``."""
+
+    device: torch.device
+
+    def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
+        """The actor's and the critic's extractors (the same one when they share it)."""
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def carry(self, observations: np.ndarray) -> np.ndarray:
+        """Every slot's hidden state after the step of ``observations`` (B, slots * hidden)."""
+        flat = torch.as_tensor(np.asarray(observations, dtype=np.float32), device=self.device)
+        flat = flat.reshape(len(flat), -1)
+        actor, critic = self.carry_extractors()
+        states = [actor.step(flat), actor.step(flat) if critic is actor else critic.step(flat)]
+        return torch.cat(states, dim=1).cpu().numpy()
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Actions, and the carried state to pass back with the next observations.
+
+        Given a ``state`` (the caller carries it: evaluation), it replaces the observations' slots;
+        without one, the slots the observations hold are used (the attached training env writes them).
+        """
+        if state is not None:
+            observation = self.carry_extractors()[0].layout.with_hidden(observation, state)
+        actions, _ = super().predict(observation, None, episode_start, deterministic)  # type: ignore[misc]
+        if state is None and episode_start is None:  # SB3's own collection: the attached env carries the state
+            return actions, None
+        return actions, self.carry(observation)
+
+
+class CarrySACPolicy(_Carrier):
     """Mixin for an SB3 ``SACPolicy`` whose actor and critics have ``RecurrentFeatures`` extractors.
 
     Put it first in the bases. It numbers the slots (actor ``ACTOR_SLOT``, critic and critic target
@@ -392,7 +426,6 @@ class CarrySACPolicy:
 
     actor: Any
     critic: Any
-    device: torch.device
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Any:
         actor = super().make_actor(features_extractor)  # type: ignore[misc]
@@ -404,29 +437,90 @@ class CarrySACPolicy:
         critic.features_extractor.slot = CRITIC_SLOT
         return critic
 
-    @torch.no_grad()
-    def carry(self, observations: np.ndarray) -> np.ndarray:
-        """Every slot's hidden state after the step of ``observations`` (B, slots * hidden)."""
-        flat = torch.as_tensor(np.asarray(observations, dtype=np.float32), device=self.device)
-        flat = flat.reshape(len(flat), -1)
-        states = [self.actor.features_extractor.step(flat), self.critic.features_extractor.step(flat)]
-        return torch.cat(states, dim=1).cpu().numpy()
+    def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
+        return self.actor.features_extractor, self.critic.features_extractor
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Actions, and the carried state to pass back with the next observations.
 
-        Given a ``state`` (the caller carries it: evaluation), it replaces the observations' slots;
-        without one, the slots the observations hold are used (the attached training env writes them).
-        """
-        if state is not None:
-            observation = self.actor.features_extractor.layout.with_hidden(observation, state)
-        actions, _ = super().predict(observation, None, episode_start, deterministic)  # type: ignore[misc]
-        return actions, self.carry(observation)
+class CarryPPOPolicy(_Carrier):
+    """Mixin for an SB3 ``ActorCriticPolicy`` with ``RecurrentFeatures`` extractors (see ``CarrySACPolicy``).
+
+    Separate policy and value extractors use the actor and critic slots; a shared one the actor's.
+    """
+
+    pi_features_extractor: Any
+    vf_features_extractor: Any
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.vf_features_extractor is not self.pi_features_extractor:
+            self.vf_features_extractor.slot = CRITIC_SLOT
+
+    def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
+        return self.pi_features_extractor, self.vf_features_extractor
+
+
+class SequenceRolloutBuffer(RolloutBuffer):
+    """PPO's rollout buffer for carried states: minibatches of sequences (the design of sb3-contrib's RecurrentPPO).
+
+    Each env's rollout is cut at trial starts and every ``chunk_length`` steps; a piece starts from the
+    hidden state its first observation carried (written while acting, with the rollout's weights) and is
+    unrolled once per minibatch and epoch, the embeddings recomputed over the piece. A minibatch holds
+    ``batch_size // chunk_length`` pieces (``SequenceLayout`` sequences, padding outside the loss mask), and
+    the actions, values, log-probabilities, advantages and returns of their steps only.
+    """
+
+    def __init__(self, buffer_size: int, observation_space: gym.spaces.Space, action_space: gym.spaces.Space,
+                 device: torch.device | str = "auto", gae_lambda: float = 1, gamma: float = 0.99, n_envs: int = 1,
+                 *, layout: CarryLayout, chunk_length: int) -> None:
+        self.layout, self.chunk_length = layout, chunk_length
+        self.sequence = SequenceLayout.of(layout)
+        super().__init__(buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs)
+
+    def pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (P, chunk_length) and envs (P,) of the rollout's pieces, and their step masks."""
+        flat = torch.as_tensor(self.observations.reshape(-1, self.layout.size))
+        first = self.layout.step(flat)[2].numpy().reshape(self.buffer_size, self.n_envs)
+        first[0] = True
+        envs, starts, lengths = [], [], []
+        for e in range(self.n_envs):
+            begins = np.flatnonzero(first[:, e])
+            for begin, end in zip(begins, [*begins[1:], self.buffer_size], strict=True):
+                for s in range(begin, end, self.chunk_length):
+                    envs.append(e)
+                    starts.append(s)
+                    lengths.append(min(self.chunk_length, end - s))
+        steps = np.arange(self.chunk_length)[None, :]
+        pos = np.minimum(np.array(starts)[:, None] + steps, self.buffer_size - 1)
+        return pos, np.array(envs), steps < np.array(lengths)[:, None]
+
+    def get(self, batch_size: int | None = None):
+        assert self.full, ""
+        pos, envs, mask = self.pieces()
+        env = np.broadcast_to(envs[:, None], pos.shape)
+        flat = torch.as_tensor(self.observations[pos, env].reshape(-1, self.layout.size))
+        state, prev, _ = self.layout.step(flat)
+        shape = (*pos.shape, -1)
+        keep = mask[..., None]
+        seq = self.sequence.join(state.numpy().reshape(shape) * keep, prev.numpy().reshape(shape) * keep,
+                                 np.zeros((*pos.shape, self.layout.window.row_dim), dtype=np.float32),
+                                 self.layout.hidden_part(flat).reshape(*pos.shape, -1).numpy() * keep,
+                                 mask.astype(np.float32), mask.astype(np.float32), next_step=False)
+        per_batch = max(1, (batch_size or self.buffer_size * self.n_envs) // self.chunk_length)
+        order = np.random.permutation(len(pos))
+        for i in range(0, len(order), per_batch):
+            idx = order[i:i + per_batch]
+            p, e, m = pos[idx], env[idx], mask[idx]
+            data = (seq[idx], self.actions[p, e][m].astype(np.float32, copy=False), self.values[p, e][m],
+                    self.log_probs[p, e][m], self.advantages[p, e][m], self.returns[p, e][m])
+            yield RolloutBufferSamples(*tuple(map(self.to_torch, data)))
 
 
 class RecurrentSACPolicy(CarrySACPolicy, WindowSACPolicy):
     """SB3's SAC policy with carried recurrent states; its critic skips the extractor's backward in the actor loss."""
+
+
+class RecurrentActorCriticPolicy(CarryPPOPolicy, ActorCriticPolicy):
+    """SB3's PPO policy with carried recurrent states."""
 
 
 __all__ = [
@@ -435,11 +529,14 @@ __all__ = [
     "CarryLayout",
     "CarryLink",
     "CarryObservation",
+    "CarryPPOPolicy",
     "CarrySACPolicy",
+    "RecurrentActorCriticPolicy",
     "RecurrentFeatures",
     "RecurrentSACPolicy",
     "SequenceLayout",
     "SequenceParts",
     "SequenceReplayBuffer",
+    "SequenceRolloutBuffer",
     "find_carry_env",
 ]

@@ -230,3 +230,36 @@ def test_train_evaluate_and_resume_on_pendulum(tmp_path, method, sets, agent):
     assert main(["evaluate", str(run), "--quiet"]) == 0
     again = json.loads((run / "evaluation.json").read_text())
     assert all(np.isfinite(r["mean"]) for r in again["regimes"].values())
+
+
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_ppo_pieces_cover_the_rollout_once_within_trials_and_replay_the_acting_features(method_cls, config):
+    from metazoo_agents.agent import PPOAgent
+
+    torch.manual_seed(3)
+    method = method_cls(config, spec=fake_spec())
+    extra = method.agent_kwargs(AgentInfo.of(PPOAgent))
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2, episodes_per_trial=TRIAL), training=True)
+    steps = 24
+    settings = {"n_envs": 2, "n_steps": steps, "batch_size": 16, "n_epochs": 1, "learning_rate": 1e-12}
+    agent = PPOAgent(small_agent_config(PPOAgent, **settings), venv, seed=0, **extra)
+    agent.learn(2 * steps, method.callbacks())  # one rollout; an update too small to change the features
+    buffer = agent.model.rollout_buffer
+    pos, envs, mask = buffer.pieces()
+    env = np.broadcast_to(envs[:, None], pos.shape)
+    assert sorted(zip(pos[mask].tolist(), env[mask].tolist(), strict=True)) == [
+        (t, e) for t in range(steps) for e in range(2)]
+    flat = torch.as_tensor(buffer.observations[pos, env].reshape(-1, buffer.layout.size))
+    first = buffer.layout.step(flat)[2].reshape(pos.shape)
+    assert not (first[:, 1:] & torch.as_tensor(mask[:, 1:])).any()  # a trial's first step only begins a piece
+    assert mask.sum(1).max() <= config.sequence_length
+    np.random.seed(0)
+    (batch,) = list(buffer.get(batch_size=10**6))
+    np.random.seed(0)
+    order = np.random.permutation(len(pos))
+    acting = buffer.observations[pos[order], env[order]][mask[order]]
+    policy = agent.model.policy
+    with torch.no_grad():
+        for extractor in {policy.pi_features_extractor, policy.vf_features_extractor}:
+            assert torch.allclose(extractor(batch.observations), extractor(torch.as_tensor(acting)), atol=1e-5)
+    assert np.allclose(batch.returns.numpy(), buffer.returns[pos[order], env[order]][mask[order]])

@@ -8,7 +8,15 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.interfaces import AgentInfo, EnvSpec, Method
-from metazoo.recurrent import CarryLayout, CarryLink, CarryObservation, RecurrentSACPolicy, SequenceReplayBuffer
+from metazoo.recurrent import (
+    CarryLayout,
+    CarryLink,
+    CarryObservation,
+    RecurrentActorCriticPolicy,
+    RecurrentSACPolicy,
+    SequenceReplayBuffer,
+    SequenceRolloutBuffer,
+)
 from metazoo_rmf.config import RMFConfig
 from metazoo_rmf.networks import RecurrentExtractor
 
@@ -42,13 +50,16 @@ class RMF(Method):
         c = self.config
         policy_kwargs: dict[str, Any] = {
             "features_extractor_class": RecurrentExtractor,
-            "features_extractor_kwargs": {"layout": self.layout, "carried": not agent.on_policy,
+            "features_extractor_kwargs": {"layout": self.layout, "carried": True,
                                           "hidden_size": c.hidden_size, "action_embedding": c.action_embedding,
                                           "reward_embedding": c.reward_embedding, "obs_embedding": c.obs_embedding},
             "share_features_extractor": False,
         }
         if agent.on_policy:
-            return {"policy_kwargs": policy_kwargs, "algo_kwargs": {}}
+            return {"policy_kwargs": policy_kwargs,
+                    "algo_kwargs": {"policy": RecurrentActorCriticPolicy, "rollout_buffer_class": SequenceRolloutBuffer,
+                                    "rollout_buffer_kwargs": {"layout": self.layout,
+                                                              "chunk_length": c.sequence_length}}}
         return {"policy_kwargs": policy_kwargs,
                 "algo_kwargs": {"policy": RecurrentSACPolicy, "replay_buffer_class": SequenceReplayBuffer,
                                 "replay_buffer_kwargs": {"layout": self.layout, "chunk_length": c.sequence_length,

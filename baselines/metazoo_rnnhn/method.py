@@ -9,9 +9,14 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.interfaces import AgentInfo, Method
-from metazoo.recurrent import CarryLayout, CarryLink, CarryObservation, SequenceReplayBuffer
+from metazoo.recurrent import CarryLayout, CarryLink, CarryObservation, SequenceReplayBuffer, SequenceRolloutBuffer
 from metazoo_rnnhn.config import RNNHNConfig
-from metazoo_rnnhn.networks import RecurrentHyperSACPolicy, RecurrentTaskEncoder, hyper_kwargs
+from metazoo_rnnhn.networks import (
+    RecurrentHyperPPOPolicy,
+    RecurrentHyperSACPolicy,
+    RecurrentTaskEncoder,
+    hyper_kwargs,
+)
 
 #: Hidden-state slots of the observation: the actor's encoder and the critic's (SAC).
 SLOTS = 2
@@ -44,9 +49,13 @@ class RNNHN(Method):
         kwargs["policy_kwargs"].update(
             features_extractor_class=RecurrentTaskEncoder,
             features_extractor_kwargs={"spec": self.spec, "length": c.history_length, "embed_dim": c.task_embed_dim,
-                                       "hidden_size": c.hidden_size, "slots": SLOTS, "carried": not agent.on_policy},
+                                       "hidden_size": c.hidden_size, "slots": SLOTS, "carried": True},
         )
-        if not agent.on_policy:  # actor and critic each train their own encoder, over sampled chunks of trials
+        if agent.on_policy:  # one encoder for policy and value, unrolled over pieces of the rollout
+            kwargs["algo_kwargs"].update(policy=RecurrentHyperPPOPolicy, rollout_buffer_class=SequenceRolloutBuffer,
+                                         rollout_buffer_kwargs={"layout": self.layout,
+                                                                "chunk_length": c.sequence_length})
+        else:  # actor and critic each train their own encoder, over sampled chunks of trials
             kwargs["algo_kwargs"].update(policy=RecurrentHyperSACPolicy, replay_buffer_class=SequenceReplayBuffer,
                                          replay_buffer_kwargs={"layout": self.layout, "chunk_length": c.sequence_length,
                                                                "burn_in": c.burn_in})

@@ -33,7 +33,7 @@ from torch import nn
 
 from metazoo.errors import ConfigError
 from metazoo.interfaces import EnvSpec
-from metazoo.recurrent import CarryLayout, CarrySACPolicy, RecurrentFeatures
+from metazoo.recurrent import CarryLayout, CarryPPOPolicy, CarrySACPolicy, RecurrentFeatures
 from metazoo.sequences import WindowCritic
 
 LayerInit = Callable[[nn.Linear, bool], None]
@@ -279,6 +279,10 @@ def hyper_kwargs(on_policy: bool, state_dim: int, hyper_layers: Sequence[int]) -
 
 class RecurrentHyperSACPolicy(CarrySACPolicy, HyperSACPolicy):
     """``HyperSACPolicy`` whose encoders carry their GRU states (``metazoo.recurrent``): RNN-HN with SAC."""
+
+
+class RecurrentHyperPPOPolicy(CarryPPOPolicy, HyperActorCriticPolicy):
+    """``HyperActorCriticPolicy`` whose encoder carries its GRU state (``metazoo.recurrent``): RNN-HN with PPO."""
 
 
 class RecurrentTaskEncoder(RecurrentFeatures):

@@ -18,5 +18,5 @@ presets:
     # Speed on one core: a 32-unit GRU and halved embeddings. SAC's memory is the whole trial (the carried
     # state), trained over 16-step chunks after a 4-step burn-in; PPO reads 8-step windows. The agent keeps
     # the family's networks.
-    method: {window_length: 8, sequence_length: 16, burn_in: 4, hidden_size: 32, action_embedding: 8,
+    method: {window_length: 8, sequence_length: 8, burn_in: 0, hidden_size: 32, action_embedding: 8,
              reward_embedding: 8, obs_embedding: 16}

@@ -13,4 +13,4 @@ presets:
   cpu:
     # A 32-unit GRU; SAC: 16-step chunks after a 4-step burn-in, memory the whole trial; PPO: the last 16
     # transitions of the trial (a GRU over 400 steps per PPO sample is hours on one core).
-    method: {history_length: 16, hidden_size: 32, sequence_length: 16, burn_in: 4}
+    method: {history_length: 16, hidden_size: 32, sequence_length: 8, burn_in: 0}
