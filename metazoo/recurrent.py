@@ -12,8 +12,8 @@ The design of recurrent off-policy RL (R2D2, Kapturowski et al. 2019; pomdp-base
   window) h_{t-1} is zero. While training, the wrapper is attached (``CarryLink``) to the policy's
   ``carry`` and writes each network's h_t into the next observation, so the carried state covers the
   whole trial. An unattached wrapper (evaluation) writes zeros; the policy then carries the state
-  through SB3's ``predict(obs, state)``, which the evaluation protocol passes back every step.
-  On-policy agents keep reading the window (``CarryLayout.window_part``); the slots are zeros there.
+  through SB3's ``predict(obs, state)``, which the evaluation protocol passes back every step. The
+  window needs one row, the transition before s_t: methods pass ``length=1``.
 - **Learning unrolls each GRU once per update over sampled chunks.** ``SequenceReplayBuffer`` stores
   every transition once, with the hidden states written while acting, and samples chunks of
   ``chunk_length`` contiguous steps of one trial, preceded by up to ``burn_in`` steps (fewer at a
@@ -23,7 +23,7 @@ The design of recurrent off-policy RL (R2D2, Kapturowski et al. 2019; pomdp-base
   observations and, as actions, rewards and dones, the rows of the loss steps only, so that SB3's
   SAC update averages its losses over the valid steps. ``RecurrentFeatures`` turns such a sequence
   into the features of those steps (one GRU unroll) and, for next observations, one more batched GRU
-  cell step on (a_t, r_t, s'_t).
+  cell step on (a_t, r_t, s'_t). PPO's ``SequenceRolloutBuffer`` does the same for pieces of a rollout.
 """
 
 from __future__ import annotations
@@ -311,24 +311,23 @@ class SequenceReplayBuffer(ReplayBuffer):
 
 
 class RecurrentFeatures(BaseFeaturesExtractor):
-    """A features extractor around a one-layer GRU that reads a carried state, a sequence batch or a window.
+    """A features extractor around a one-layer GRU that reads a carried state or a sequence batch.
 
     Subclasses define the GRU input of a step, ``inputs(s_t, prev row)``, and the features,
-    ``readout(h_t, s_t)``. Three ways in, one function: h_t = GRU(x_t, h_{t-1}) from h = 0 at the
+    ``readout(h_t, s_t)``. Two ways in, one function: h_t = GRU(x_t, h_{t-1}) from h = 0 at the
     trial's start.
 
-    - a 2-D ``CarryLayout`` observation with ``carried=True``: one cell step from the slot ``self.slot``;
-    - a 3-D ``SequenceLayout`` batch (``SequenceReplayBuffer``): one unroll from the stored state at step 0,
-      the features of the loss steps (of s', with one more cell step, when the batch asks for next steps);
-    - a 2-D observation with ``carried=False`` (on-policy agents): the GRU over the window from a zero state.
+    - a 2-D ``CarryLayout`` observation (acting): one cell step from the slot ``self.slot``;
+    - a 3-D ``SequenceLayout`` batch (``SequenceReplayBuffer``, ``SequenceRolloutBuffer``): one unroll from
+      the stored state at step 0, the features of the loss steps (of s', with one more cell step, when the
+      batch asks for next steps).
     """
 
     gru: nn.GRU
 
-    def __init__(self, observation_space: gym.spaces.Box, *, layout: CarryLayout, features_dim: int,
-                 carried: bool) -> None:
+    def __init__(self, observation_space: gym.spaces.Box, *, layout: CarryLayout, features_dim: int) -> None:
         super().__init__(observation_space, features_dim=features_dim)
-        self.layout, self.carried = layout, carried
+        self.layout = layout
         self.sequence = SequenceLayout.of(layout)
         self.slot = ACTOR_SLOT
 
@@ -354,9 +353,7 @@ class RecurrentFeatures(BaseFeaturesExtractor):
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         if observations.dim() == 3:
             return self.forward_sequence(observations)
-        if self.carried:
-            return self.readout(self.step(observations), observations[:, : self.layout.window.obs_dim])
-        return self.forward_window(observations)
+        return self.readout(self.step(observations), observations[:, : self.layout.window.obs_dim])
 
     def forward_sequence(self, seq: torch.Tensor) -> torch.Tensor:
         p = self.sequence.split(seq)
@@ -367,21 +364,6 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         row = p.row[p.loss]
         next_state = row[:, -self.layout.window.obs_dim:]
         return self.readout(self.cell(self.inputs(next_state, row), hidden), next_state)
-
-    def forward_window(self, observations: torch.Tensor) -> torch.Tensor:
-        """Features from the window alone: the GRU over (zero row, rows 0..n-1) ending at s_t."""
-        layout = self.layout.window
-        state, window, mask = layout.split(self.layout.window_part(observations))
-        count = mask.sum(dim=1).round().long()
-        pad = window.new_zeros(len(window), 1, window.shape[-1])
-        prev = torch.cat([pad, window], dim=1)  # step k reads row k-1
-        steps = torch.arange(layout.length + 1, device=window.device)
-        current = (steps[None, :] == count[:, None]).unsqueeze(-1)
-        obs = torch.where(current, state.unsqueeze(1), torch.cat([window[..., : layout.obs_dim],
-                                                                  pad[..., : layout.obs_dim]], dim=1))
-        n = int(count.max()) + 1  # causal: the steps after the current one are never read
-        out, _ = self.gru(self.inputs(obs[:, :n], prev[:, :n]))
-        return self.readout(out[torch.arange(len(out), device=out.device), count], state)
 
 
 class _Carrier:

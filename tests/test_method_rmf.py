@@ -13,7 +13,7 @@ from metazoo_rmf.method import RMF
 from metazoo.interfaces import AgentInfo
 from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 
-SMALL = RMFConfig(window_length=5, hidden_size=8, action_embedding=4, reward_embedding=4, obs_embedding=4,
+SMALL = RMFConfig(sequence_length=5, hidden_size=8, action_embedding=4, reward_embedding=4, obs_embedding=4,
                   episodes_per_trial=1)
 
 
@@ -75,26 +75,31 @@ def test_ppo_policy_loss_reaches_only_the_actor_gru_and_value_loss_only_the_crit
 
 def test_gru_reads_prev_action_prev_reward_and_observation_up_to_the_current_step():
     method = RMF(SMALL, spec=fake_spec())
-    extractor = _agent(PPOAgent, method).model.policy.pi_features_extractor
-    venv = method.wrap_env(fake_vec_env(n_envs=1, seed=3), training=True)
+    policy = _agent(PPOAgent, method).model.policy
+    extractor = policy.pi_features_extractor
+    venv = method.wrap_env(fake_vec_env(n_envs=1, seed=3), training=False)
     o, a_dim = method.spec.obs_dim, method.spec.action_dim
-    raw, acts, rews = [venv.reset()[0, :o]], [], []
+    obs = venv.reset()
+    raw, acts, rews, state = [obs[0, :o]], [], [], None
     for t in range(3):
+        _, state = policy.predict(obs, state, np.array([t == 0]))
         action = np.array([[0.2 * t - 0.3]], dtype=np.float32)
         obs, reward, _, _ = venv.step(action)
         raw.append(obs[0, :o])
         acts.append(action[0])
         rews.append(reward[0])
-    flat = torch.as_tensor(obs)
+    _, state = policy.predict(obs, state, np.array([False]))
     seq_obs = torch.as_tensor(np.stack(raw))[None]  # o_0 .. o_3, the current one last
     prev_a = torch.as_tensor(np.vstack([np.zeros((1, a_dim)), *acts]), dtype=torch.float32)[None]
     prev_r = torch.as_tensor([0.0, *rews], dtype=torch.float32)[None, :, None]
-    # PPO's features: the GRU from a zero state over (0, 0, o_0), (a_0, r_0, o_1), ..., ending at o_3.
+    # The carried state: the GRU from a zero state over (0, 0, o_0), (a_0, r_0, o_1), ..., ending at o_3.
     with torch.no_grad():
         inputs = torch.cat([extractor.embed_action(prev_a), extractor.embed_reward(prev_r),
                             extractor.embed_obs(seq_obs)], dim=-1)
         _, h = extractor.gru(inputs)
-        assert torch.allclose(extractor(flat)[:, :SMALL.hidden_size], h[-1], atol=1e-6)
+        assert np.allclose(state[:, :SMALL.hidden_size], h[-1].numpy(), atol=1e-6)
+        assert torch.allclose(extractor(torch.as_tensor(method.layout.with_hidden(obs, state)))[:, :8],
+                              extractor.cell(inputs[:, -1], h[-1]), atol=1e-6)
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])
@@ -105,6 +110,6 @@ def test_method_contract(agent):
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
-    results = smoke_train(tmp_path / "r", "rmf", agent, family, "method.window_length=4", "method.hidden_size=8",
+    results = smoke_train(tmp_path / "r", "rmf", agent, family, "method.sequence_length=4", "method.hidden_size=8",
                           "method.episodes_per_trial=1", learning_starts=200)
     assert results["env_steps"]["policy"] == 400 == results["env_steps"]["budget"]

@@ -12,12 +12,11 @@ from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperNetwork, HyperSA
 from torch import nn
 
 from metazoo.interfaces import AgentInfo, EnvSpec
-from metazoo.recurrent import SequenceReplayBuffer
-from metazoo.sequences import WindowLayout
+from metazoo.recurrent import CarryLayout, SequenceReplayBuffer, SequenceRolloutBuffer
 from metazoo.testing import check_method
 from tests.test_method_varibad import run_smoke
 
-SMALL = RNNHNConfig(history_length=6, hidden_size=16, task_embed_dim=5)
+SMALL = RNNHNConfig(sequence_length=6, hidden_size=16, task_embed_dim=5)
 
 
 def test_hypernetwork_gives_the_same_base_network_for_any_embedding_at_init():
@@ -123,37 +122,44 @@ def test_ppo_and_sac_policies_ignore_the_embedding_at_init_and_have_no_plain_hea
     assert not any(isinstance(m, nn.Linear) and m.in_features == 7 + 1 for m in sac.critic.modules())  # no plain Q
 
 
+def _carry_obs(layout: CarryLayout, n: int, scale: float = 1.0) -> torch.Tensor:
+    """Observations with a one-row window of random transitions and random hidden slots."""
+    rows = scale * np.random.randn(n, 1, layout.window.row_dim)
+    flat = layout.window.join(np.random.randn(n, layout.window.obs_dim), rows, np.ones((n, 1)))
+    hidden = np.random.randn(n, layout.slots * layout.hidden).astype(np.float32)
+    return torch.as_tensor(np.concatenate([flat, hidden], axis=1))
+
+
 def test_rl_loss_reaches_the_recurrent_encoder_through_the_hypernetwork():
     torch.manual_seed(3)
+    np.random.seed(3)
     spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
-    layout = WindowLayout.of(spec, 4)
-    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=5, hidden_size=8)
+    layout = CarryLayout.of(spec, 1, 2, 8)
     policy = HyperActorCriticPolicy(layout.space(), gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8],
                                     state_dim=3, features_extractor_class=RecurrentTaskEncoder,
-                                    features_extractor_kwargs={"spec": spec, "length": 4, "embed_dim": 5,
-                                                               "hidden_size": 8})
-    obs = torch.as_tensor(layout.join(np.random.randn(2, 3), np.random.randn(2, 4, spec.transition_dim),
-                                      np.array([[1, 1, 0, 0], [1, 1, 1, 1]])))
+                                    features_extractor_kwargs={"spec": spec, "embed_dim": 5, "hidden_size": 8})
+    obs = _carry_obs(layout, 2)
     with torch.no_grad():  # after some learning the heads are non-zero; at init the embedding gets no gradient
         for head in policy.mlp_extractor.policy_net.net.heads:
             head.weight.normal_(0, 0.1)
     _, log_prob, _ = policy.evaluate_actions(obs, torch.zeros(2, 1))
     log_prob.sum().backward()
     assert policy.features_extractor.rnn.gru.weight_hh_l0.grad.abs().sum() > 0
-    assert encoder.features_dim == 3 + 5
+    assert policy.features_extractor.features_dim == 3 + 5
 
 
 def test_task_embedding_is_a_tanh_of_the_gru_state_bounded_in_minus_one_one():
     torch.manual_seed(4)
+    np.random.seed(4)
     spec = EnvSpec(obs_dim=3, action_dim=1, action_kind="continuous", horizon=10)
-    layout = WindowLayout.of(spec, 4)
-    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=25, hidden_size=8)
+    layout = CarryLayout.of(spec, 1, 2, 8)
+    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, embed_dim=25, hidden_size=8)
     with torch.no_grad():
         encoder.embed.weight.mul_(50.0)  # pre-activations far outside (-1, 1)
-        obs = torch.as_tensor(layout.join(np.random.randn(64, 3), 3 * np.random.randn(64, 4, spec.transition_dim),
-                                          np.ones((64, 4))))
-        state, window, mask = layout.split(obs)
-        pre = encoder.embed(encoder.rnn(torch.cat([torch.zeros_like(window[:, :1]), window], 1))[:, -1])
+        obs = _carry_obs(layout, 64, scale=3.0)
+        state, prev, _ = layout.step(obs)
+        hidden = encoder.cell(encoder.rnn.embed(prev), layout.hidden_part(obs)[:, 0])
+        pre = encoder.embed(hidden)
         features = encoder(obs)
     embedding = features[:, 3:]
     assert pre.abs().max() > 5 and embedding.shape == (64, 25)
@@ -171,12 +177,12 @@ def test_method_wiring_per_agent():
     method = RNNHN(SMALL, spec=spec)
     ppo = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))
     sac = method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))
-    assert ppo["algo_kwargs"]["policy"] is HyperActorCriticPolicy and "replay_buffer_class" not in ppo["algo_kwargs"]
+    assert "replay_buffer_class" not in ppo["algo_kwargs"]
     assert issubclass(sac["algo_kwargs"]["policy"], HyperSACPolicy)
     assert sac["algo_kwargs"]["replay_buffer_class"] is SequenceReplayBuffer
     assert sac["algo_kwargs"]["replay_buffer_kwargs"]["chunk_length"] == SMALL.sequence_length
-    assert sac["policy_kwargs"]["features_extractor_kwargs"]["carried"]
-    assert not ppo["policy_kwargs"]["features_extractor_kwargs"]["carried"]
+    assert ppo["algo_kwargs"]["rollout_buffer_class"] is SequenceRolloutBuffer
+    assert issubclass(ppo["algo_kwargs"]["policy"], HyperActorCriticPolicy)
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])
@@ -188,4 +194,4 @@ def test_method_contract(agent):
                                                ("ppo", "cartpole")])
 def test_cli_smoke(tmp_path, agent, family):
     cheap = ["agent.train_freq=4"] if agent == "sac" else []  # three GRUs per SAC update: fewer updates
-    run_smoke(tmp_path, "rnn-hn", agent, family, "method.history_length=4", "method.hidden_size=8", *cheap)
+    run_smoke(tmp_path, "rnn-hn", agent, family, "method.sequence_length=4", "method.hidden_size=8", *cheap)

@@ -18,9 +18,9 @@ from metazoo.recurrent import ACTOR_SLOT, CRITIC_SLOT, CarryLayout, SequenceRepl
 from metazoo.testing import fake_spec, fake_vec_env, small_agent_config
 
 HORIZON, TRIAL = 8, 2  # the fake env's episodes, two per trial: 16 steps
-RMF_SMALL = RMFConfig(window_length=2 * HORIZON * TRIAL, sequence_length=5, burn_in=3, hidden_size=8,
+RMF_SMALL = RMFConfig(sequence_length=5, burn_in=3, hidden_size=8,
                       action_embedding=4, reward_embedding=4, obs_embedding=4, episodes_per_trial=TRIAL)
-RNNHN_SMALL = RNNHNConfig(history_length=2 * HORIZON * TRIAL, sequence_length=5, burn_in=3, hidden_size=8,
+RNNHN_SMALL = RNNHNConfig(sequence_length=5, burn_in=3, hidden_size=8,
                           task_embed_dim=5, episodes_per_trial=TRIAL)
 
 
@@ -47,12 +47,14 @@ def _sac(method, steps: int, *, spy: bool = False) -> SACAgent:
     return agent
 
 
-def _window_twin(extractor):
-    """The same network reading the window (the GRU unrolled from zero over the trial so far)."""
-    twin = extractor.__class__.__new__(extractor.__class__)
-    twin.__dict__.update(extractor.__dict__)
-    twin.carried = False
-    return twin
+def _unrolled(extractor, seen: list[np.ndarray]) -> torch.Tensor:
+    """The GRU state after the observations ``seen`` (one env's, in order), unrolled from its trial's start."""
+    flat = torch.as_tensor(np.concatenate(seen))
+    state, prev, first = extractor.layout.step(flat)
+    h = torch.zeros(1, extractor.gru.hidden_size)
+    for k in range(int(torch.nonzero(first).max()), len(flat)):
+        h = extractor.cell(extractor.inputs(state[k:k + 1], prev[k:k + 1]), h)
+    return h[0]
 
 
 METHODS = [pytest.param(RMF, RMF_SMALL, id="rmf"), pytest.param(RNNHN, RNNHN_SMALL, id="rnn-hn")]
@@ -61,18 +63,21 @@ METHODS = [pytest.param(RMF, RMF_SMALL, id="rmf"), pytest.param(RNNHN, RNNHN_SMA
 @pytest.mark.parametrize(("method_cls", "config"), METHODS)
 def test_the_state_carried_while_training_equals_an_unroll_from_the_trials_start(method_cls, config):
     torch.manual_seed(0)
-    agent = _sac(method_cls(config, spec=fake_spec()), 3 * HORIZON * TRIAL + 5)  # into the fourth trial
+    agent = _sac(method_cls(config, spec=fake_spec()), 3 * HORIZON * TRIAL + 4, spy=True)  # into the 2nd trial
     env = find_carry_env(agent.model.get_env())
     assert env is not None and env.carrier is not None
-    obs = torch.as_tensor(agent.model._last_obs)
+    buffer = agent.model.replay_buffer
+    current = agent.model._last_obs
     policy = agent.model.policy
     with torch.no_grad():
         for extractor, slot in ((policy.actor.features_extractor, ACTOR_SLOT),
                                 (policy.critic.features_extractor, CRITIC_SLOT)):
             assert extractor.slot == slot
-            carried, unrolled = extractor(obs), _window_twin(extractor)(obs)
-            assert torch.allclose(carried, unrolled, atol=1e-5)
-            assert not torch.allclose(extractor.layout.hidden_part(obs)[:, slot], torch.zeros(1))
+            for e in range(2):
+                seen = [buffer.seen[p][0][e:e + 1] for p in range(buffer.pos)]
+                carried = torch.as_tensor(extractor.layout.hidden_part(current)[e, slot])
+                assert torch.allclose(carried, _unrolled(extractor, seen), atol=1e-5)
+                assert carried.abs().sum() > 0
 
 
 @pytest.mark.parametrize(("method_cls", "config"), METHODS)
@@ -84,31 +89,15 @@ def test_the_state_carried_through_predict_equals_an_unroll_and_resets_with_the_
     extractor = agent.model.policy.actor.features_extractor
     hidden = config.hidden_size
     obs, state, starts = venv.reset(), None, np.ones(2, dtype=bool)
+    seen: list[list[np.ndarray]] = [[], []]
     for t in range(2 * HORIZON * TRIAL + 3):  # two trials and a bit: the state must restart at each trial
         assert not obs[:, -2 * hidden:].any()  # an evaluation env carries nothing itself
         actions, state = agent.predict(obs, state, starts, deterministic=True)
         with torch.no_grad():
-            flat = torch.as_tensor(obs)
-            unrolled = extractor.cell(*_last_input(extractor, flat))
-        assert np.allclose(state[:, :hidden], unrolled.numpy(), atol=1e-5), t
+            for e in range(2):
+                seen[e].append(obs[e:e + 1])
+                assert np.allclose(state[e, :hidden], _unrolled(extractor, seen[e]).numpy(), atol=1e-5), t
         obs, _, starts, _ = venv.step(actions)
-
-
-def _last_input(extractor, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The input of the current step and the state before it, the latter from an unroll over the window."""
-    layout = extractor.layout.window
-    state, window, mask = layout.split(extractor.layout.window_part(flat))
-    count = mask.sum(1).round().long()
-    rows = torch.cat([torch.zeros_like(window[:, :1]), window], dim=1)
-    obs = torch.cat([window[..., : layout.obs_dim], state[:, None]], dim=1)
-    before = []
-    for i, n in enumerate(count.tolist()):
-        h = torch.zeros(1, extractor.gru.hidden_size)
-        for k in range(n):  # steps 0 .. n-1 of the trial, each from its own observation and the row before it
-            h = extractor.cell(extractor.inputs(obs[i, k][None], rows[i, k][None]), h)
-        before.append(h[0])
-    last = rows[torch.arange(len(flat)), count]
-    return extractor.inputs(state, last), torch.stack(before)
 
 
 @pytest.mark.parametrize(("method_cls", "config"), METHODS)
@@ -194,9 +183,9 @@ def test_chunks_stay_in_one_trial_and_the_masks_are_right(size):
 
 def test_rnnhn_encoder_reads_only_the_history_before_the_current_state():
     spec = fake_spec()
-    layout = CarryLayout.of(spec, 4, 2, 8)
-    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, length=4, embed_dim=5, hidden_size=8, carried=False)
-    extractor = RecurrentExtractor(layout.space(), layout=layout, carried=False, hidden_size=8, action_embedding=4,
+    layout = CarryLayout.of(spec, 1, 2, 8)
+    encoder = RecurrentTaskEncoder(layout.space(), spec=spec, embed_dim=5, hidden_size=8)
+    extractor = RecurrentExtractor(layout.space(), layout=layout, hidden_size=8, action_embedding=4,
                                    reward_embedding=4, obs_embedding=4)
     state = torch.randn(1, spec.obs_dim)
     prev = torch.randn(1, spec.transition_dim)
@@ -207,8 +196,8 @@ def test_rnnhn_encoder_reads_only_the_history_before_the_current_state():
 
 @pytest.mark.parametrize("agent", ["sac", "ppo"])
 @pytest.mark.parametrize(("method", "sets"), [
-    ("rmf", ["method.window_length=4", "method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
-    ("rnn-hn", ["method.history_length=4", "method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
+    ("rmf", ["method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
+    ("rnn-hn", ["method.hidden_size=8", "method.sequence_length=8", "method.burn_in=2"]),
 ])
 def test_train_evaluate_and_resume_on_pendulum(tmp_path, method, sets, agent):
     import json

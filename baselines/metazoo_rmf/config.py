@@ -11,11 +11,10 @@ from metazoo.config import ComponentConfig
 class RMFConfig(ComponentConfig):
     """Separate recurrent encoders for actor and critic, trained end to end by the RL loss."""
 
-    window_length: int = Field(64, gt=0, description="PPO: transitions of the current trial each GRU unrolls over, "
-                               "from a zero hidden state. SAC carries the hidden state over the whole trial instead.")
-    sequence_length: int = Field(64, gt=0, description="SAC: steps of a trial per sampled chunk, the GRUs unrolled "
-                                 "over them once per update (the paper's 64-step sampled sequences).")
-    burn_in: int = Field(0, ge=0, description="SAC: steps before each chunk (of its trial) that refresh the stored "
+    sequence_length: int = Field(64, gt=0, description="Steps of a trial per chunk the GRUs are unrolled over when "
+                                 "learning (the paper's 64-step sampled sequences); the hidden state is carried "
+                                 "through the whole trial when acting. SAC samples chunks, PPO cuts its rollouts.")
+    burn_in: int = Field(8, ge=0, description="SAC: steps before each chunk (of its trial) that refresh the stored "
                          "hidden state with the current weights, without loss (R2D2's burn-in).")
     hidden_size: int = Field(128, gt=0, description="GRU hidden size (`rnn_hidden_size: 128`).")
     action_embedding: int = Field(16, gt=0, description="Embedding of a_{t-1} (`action_embedding_size: 16`).")

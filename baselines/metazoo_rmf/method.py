@@ -27,10 +27,9 @@ SLOTS = 2
 class RMF(Method):
     """RMF-RL (Ni et al., 2022): recurrent model-free RL with separate GRUs for actor and critic.
 
-    SAC: each network's GRU state is carried step by step through the trial while acting and unrolled
-    over sampled chunks of trials when learning (``metazoo.recurrent``). PPO: each network unrolls its
-    GRU over the trial's last ``window_length`` transitions from a zero state. Each GRU is trained end to
-    end by its own network's RL loss.
+    Each network's GRU state is carried step by step through the trial while acting and unrolled over
+    chunks of trials when learning (``metazoo.recurrent``: SAC samples them from its replay buffer, PPO
+    cuts its rollouts into them). Each GRU is trained end to end by its own network's RL loss.
     """
 
     name = "rmf"
@@ -39,19 +38,18 @@ class RMF(Method):
 
     def __init__(self, config: RMFConfig, *, spec: EnvSpec, seed: int = 0) -> None:
         super().__init__(config, spec=spec, seed=seed)
-        self.layout = CarryLayout.of(spec, config.window_length, SLOTS, config.hidden_size)
+        self.layout = CarryLayout.of(spec, 1, SLOTS, config.hidden_size)
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         c = self.config
-        return CarryObservation(venv, self.spec, length=c.window_length, slots=SLOTS, hidden=c.hidden_size,
-                                reset_on="trial")
+        return CarryObservation(venv, self.spec, length=1, slots=SLOTS, hidden=c.hidden_size, reset_on="trial")
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
         c = self.config
         policy_kwargs: dict[str, Any] = {
             "features_extractor_class": RecurrentExtractor,
-            "features_extractor_kwargs": {"layout": self.layout, "carried": True,
-                                          "hidden_size": c.hidden_size, "action_embedding": c.action_embedding,
+            "features_extractor_kwargs": {"layout": self.layout, "hidden_size": c.hidden_size,
+                                          "action_embedding": c.action_embedding,
                                           "reward_embedding": c.reward_embedding, "obs_embedding": c.obs_embedding},
             "share_features_extractor": False,
         }

@@ -7,8 +7,8 @@ only by its own network's loss. Over a trial the GRU reads
 
 from a zero hidden state, and the features at step t are ``[h_t | relu(W o_t)]`` (the hidden state and
 the current-observation shortcut of twni2016/pomdp-baselines' actor and critic). How the GRU gets to
-h_t (one cell step from the carried state, an unroll over a sampled chunk, or over the window for PPO)
-is ``metazoo.recurrent.RecurrentFeatures``.
+h_t (one cell step from the carried state, or an unroll over a sampled chunk) is
+``metazoo.recurrent.RecurrentFeatures``.
 """
 
 from __future__ import annotations
@@ -27,10 +27,9 @@ def _embedder(inputs: int, outputs: int) -> nn.Sequential:
 class RecurrentExtractor(RecurrentFeatures):
     """GRU features of the trial's history up to and including the current observation."""
 
-    def __init__(self, observation_space: gym.spaces.Box, *, layout: CarryLayout, carried: bool = True,
-                 hidden_size: int = 128, action_embedding: int = 16, reward_embedding: int = 16,
-                 obs_embedding: int = 32) -> None:
-        super().__init__(observation_space, layout=layout, features_dim=hidden_size + obs_embedding, carried=carried)
+    def __init__(self, observation_space: gym.spaces.Box, *, layout: CarryLayout, hidden_size: int = 128,
+                 action_embedding: int = 16, reward_embedding: int = 16, obs_embedding: int = 32) -> None:
+        super().__init__(observation_space, layout=layout, features_dim=hidden_size + obs_embedding)
         window = layout.window
         self.obs_dim = window.obs_dim
         self.action_dim = window.row_dim - 2 * window.obs_dim - 1

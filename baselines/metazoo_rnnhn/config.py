@@ -13,12 +13,10 @@ class RNNHNConfig(ComponentConfig):
 
     episodes_per_trial: int = Field(2, gt=0, description="Episodes per task trial; the history resets only when "
                                     "the task changes (the code base's BAMDP trials, as VariBAD).")
-    history_length: int = Field(400, gt=0, description="PPO: past transitions of the trial the GRU reads from a zero "
-                                "state (400: the whole trial of 2 episodes x 200 steps). SAC carries the GRU state "
-                                "over the whole trial instead, as the original does.")
-    sequence_length: int = Field(64, gt=0, description="SAC: steps of a trial per sampled chunk, each encoder's GRU "
-                                 "unrolled over them once per update.")
-    burn_in: int = Field(0, ge=0, description="SAC: steps before each chunk (of its trial) that refresh the stored "
+    sequence_length: int = Field(64, gt=0, description="Steps of a trial per chunk the encoder's GRU is unrolled "
+                                 "over when learning; its state is carried through the whole trial when acting, as "
+                                 "the original's. SAC samples chunks, PPO cuts its rollouts into them.")
+    burn_in: int = Field(8, ge=0, description="SAC: steps before each chunk (of its trial) that refresh the stored "
                          "hidden state with the current weights, without loss (R2D2's burn-in).")
     hidden_size: int = Field(128, gt=0, description="GRU hidden size (encoder_gru_hidden_size=128, as VariBAD).")
     task_embed_dim: int = Field(25, gt=0, description="Size of the task embedding the hypernetwork reads (25).")

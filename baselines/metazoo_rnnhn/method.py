@@ -25,9 +25,8 @@ SLOTS = 2
 class RNNHN(Method):
     """RNN-HN (Beck et al., 2022): recurrent encoder -> 25-d embedding -> hypernetwork -> base actor / critic.
 
-    SAC: the encoders' GRU states are carried through the trial while acting and unrolled over sampled
-    chunks when learning (``metazoo.recurrent``); PPO: the GRU reads the last ``history_length``
-    transitions of the trial from a zero state.
+    The encoders' GRU states are carried through the trial while acting and unrolled over chunks of
+    trials when learning (``metazoo.recurrent``: SAC samples them, PPO cuts its rollouts into them).
     """
 
     name = "rnn-hn"
@@ -36,20 +35,19 @@ class RNNHN(Method):
 
     @property
     def layout(self) -> CarryLayout:
-        return CarryLayout.of(self.spec, self.config.history_length, SLOTS, self.config.hidden_size)
+        return CarryLayout.of(self.spec, 1, SLOTS, self.config.hidden_size)
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         c = self.config
-        return CarryObservation(venv, self.spec, length=c.history_length, slots=SLOTS, hidden=c.hidden_size,
-                                reset_on="trial")
+        return CarryObservation(venv, self.spec, length=1, slots=SLOTS, hidden=c.hidden_size, reset_on="trial")
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
         c = self.config
         kwargs = hyper_kwargs(agent.on_policy, self.spec.obs_dim, c.hyper_layers)
         kwargs["policy_kwargs"].update(
             features_extractor_class=RecurrentTaskEncoder,
-            features_extractor_kwargs={"spec": self.spec, "length": c.history_length, "embed_dim": c.task_embed_dim,
-                                       "hidden_size": c.hidden_size, "slots": SLOTS, "carried": True},
+            features_extractor_kwargs={"spec": self.spec, "embed_dim": c.task_embed_dim, "hidden_size": c.hidden_size,
+                                       "slots": SLOTS},
         )
         if agent.on_policy:  # one encoder for policy and value, unrolled over pieces of the rollout
             kwargs["algo_kwargs"].update(policy=RecurrentHyperPPOPolicy, rollout_buffer_class=SequenceRolloutBuffer,

@@ -291,14 +291,13 @@ class RecurrentTaskEncoder(RecurrentFeatures):
     Returns ``[s | e]``, e in (-1, 1)^25 (the original policy's ``latent_encoder``, a linear layer and its
     tanh activation); trained by the RL loss through the hypernetwork. At step t the GRU reads the
     transition before s_t (a zero row at the trial's first step), so h_t summarises the trial so far.
-    Reads a ``CarryLayout`` observation (``slots`` hidden states) or a sequence batch; ``carried=False``
-    (PPO) reads the window.
+    Reads a ``CarryLayout`` observation (a one-row window, ``slots`` hidden states) or a sequence batch.
     """
 
-    def __init__(self, observation_space: gym.spaces.Box, *, spec: EnvSpec, length: int, embed_dim: int = 25,
-                 hidden_size: int = 128, slots: int = 2, carried: bool = False) -> None:
-        super().__init__(observation_space, layout=CarryLayout.of(spec, length, slots, hidden_size),
-                         features_dim=spec.obs_dim + embed_dim, carried=carried)
+    def __init__(self, observation_space: gym.spaces.Box, *, spec: EnvSpec, embed_dim: int = 25,
+                 hidden_size: int = 128, slots: int = 2) -> None:
+        super().__init__(observation_space, layout=CarryLayout.of(spec, 1, slots, hidden_size),
+                         features_dim=spec.obs_dim + embed_dim)
         self.rnn = TransitionGRU(spec, hidden_size=hidden_size)
         self.embed = nn.Linear(hidden_size, embed_dim)
 
