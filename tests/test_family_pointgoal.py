@@ -104,7 +104,13 @@ def test_the_dense_blind_optimum_beats_every_straight_path_to_a_point_of_the_axi
     assert blind < oracle_returns(goals, 20, 0.1, None).mean() - 10  # knowing the goal is worth a lot
 
 
-ZOO = ["oracle", "emerald", "cadm", "varibad", "pearl", "rmf", "rnn-hn", "vi-hn", "ep", "stacked"]
+#: CaDM's and PPO-EP's encoders learn from the dynamics alone (CaDM reads (delta s, a) and predicts s';
+#: PPO-EP's embedding is trained by its gain in a transition model), and point-goal's goals change only the
+#: reward: by design these two cannot infer this family's task (docs/results.md, the point-goal section).
+DYNAMICS_ONLY = pytest.mark.xfail(reason="infers dynamics, not rewards; point-goal varies the reward only",
+                                  strict=False)
+ZOO = ["oracle", "emerald", pytest.param("cadm", marks=DYNAMICS_ONLY), "varibad", "pearl", "rmf", "rnn-hn",
+       "vi-hn", pytest.param("ep", marks=DYNAMICS_ONLY), "stacked"]
 SEEDS = (0, 1, 2)
 
 
