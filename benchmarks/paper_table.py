@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from metazoo.report import ORACLE_METHOD, Entry, collect, load_runs, mark_gap_closed
+from metazoo.report import ORACLE_METHOD, Entry, collect, load_runs, mark_gap_closed, mean_spread_text
 
 #: Paper Table 1 (moderate, extreme) and Table 2 (HalfCheetah direction, one number).
 PAPER = {
@@ -76,9 +76,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
     """A row's cells of one regime: mean ± std (the mean alone for one seed), then (with an oracle row) gap closed and p against plain."""
-    shown = [""]
-    if entry:  # one seed has no spread to show
-        shown = [f"{scale * entry.mean:.1f}" + (f" ± {scale * entry.std:.1f}" if entry.n > 1 else "")]
+    shown = [mean_spread_text(scale * entry.mean, scale * entry.std, entry.n) if entry else ""]
     if gapped:
         shown += ["" if entry is None or math.isnan(entry.gap) else f"{entry.gap:.0f}%",
                   "" if entry is None or math.isnan(entry.p_plain) else f"{entry.p_plain:.2g}"]

@@ -255,10 +255,14 @@ def _fmt(value: float, metric: str) -> str:
     return f"{value:.2f}" if metric == "success" else f"{value:.1f}"
 
 
+def mean_spread_text(mean: float, spread: float, n: int, decimals: int = 1) -> str:
+    """``mean ± spread`` over ``n`` seeds; the mean alone for one seed, which has no spread to show."""
+    text = f"{mean:.{decimals}f}"
+    return text + f" ± {spread:.{decimals}f}" if n > 1 else text
+
+
 def _cell_text(e: Entry, common_n: int | None, spread: str) -> str:
-    text = _fmt(e.mean, e.metric)
-    if e.n > 1:  # one seed has no spread to show
-        text += f" ± {_fmt(e.sem if spread == 'sem' else e.std, e.metric)}"
+    text = mean_spread_text(e.mean, e.sem if spread == "sem" else e.std, e.n, 2 if e.metric == "success" else 1)
     if common_n is None:
         text += f" (n={e.n})"
     return f"**{text}**" if e.bold else text
