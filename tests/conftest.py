@@ -52,3 +52,10 @@ def smoke_train(run_dir: Path, method: str, agent: str, family: str, *sets: str,
     assert results["method"] == method
     assert all(np.isfinite(r["mean"]) for r in results["regimes"].values())
     return results
+
+
+def run_smoke(tmp_path: Path, method: str, agent: str, family: str, *extra: str) -> dict:
+    """``smoke_train`` into ``tmp_path / "r"``, checked to have used the whole 400-step budget."""
+    results = smoke_train(tmp_path / "r", method, agent, family, *extra)
+    assert results["env_steps"]["total"] >= 400
+    return results

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import run_smoke
 from metazoo_rnnhn.config import RNNHNConfig
 from metazoo_rnnhn.method import RNNHN
 from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperNetwork, HyperSACPolicy, RecurrentTaskEncoder
@@ -14,7 +15,6 @@ from torch import nn
 from metazoo.interfaces import AgentInfo, EnvSpec
 from metazoo.recurrent import CarryLayout, SequenceReplayBuffer, SequenceRolloutBuffer
 from metazoo.testing import check_method
-from tests.test_method_varibad import run_smoke
 
 SMALL = RNNHNConfig(sequence_length=6, hidden_size=16, task_embed_dim=5)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import smoke_train
+from conftest import run_smoke
 from metazoo_varibad.config import VariBADConfig
 from metazoo_varibad.method import BeliefObservation, BeliefReplayBuffer, TrialStore, VariBAD
 from metazoo_varibad.networks import BeliefEncoder, VariBADVAE, gaussian_kl, kl_to_previous
@@ -271,13 +271,6 @@ def test_cli_smoke_and_the_vae_update_count_in_the_results(tmp_path, agent, fami
     if (agent, family) == ("sac", "pendulum"):
         # one env: the first trial (2 x 200 steps) ends at step 400, the run's one VAE call (update_every 400)
         assert updates == 8
-
-
-def run_smoke(tmp_path, method: str, agent: str, family: str, *extra: str) -> dict:
-    """A tiny ``metazoo train`` run of ``method`` (shared by the VI-HN and RNN-HN tests); its results."""
-    results = smoke_train(tmp_path / "r", method, agent, family, *extra)
-    assert results["env_steps"]["total"] >= 400
-    return results
 
 
 def test_sac_buffer_beliefs_never_reach_across_pos_after_the_ring_wraps(pendulum):

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import run_smoke
 from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperSACPolicy
 from metazoo_varibad.method import BeliefReplayBuffer, VAECallback
 from metazoo_vihn.config import VIHNConfig
@@ -16,7 +17,6 @@ from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
 from metazoo.interfaces import AgentInfo, EnvSpec
 from metazoo.testing import check_method
-from tests.test_method_varibad import run_smoke
 
 SMALL = VIHNConfig(latent_dim=3, hidden_size=16, batch_trials=2, subsample_elbos=5, subsample_decodes=5,
                    update_every=16, task_embed_dim=6)
