@@ -178,12 +178,16 @@ class WindowReplayBuffer(ReplayBuffer):
     def _windows(self, last: np.ndarray, env: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Windows of ``count`` transitions ending at position ``last`` (inclusive) of each env, rebuilt from the
         stored s, a, r and s' (for subclasses that store transitions without ``add``'s rows)."""
-        h = self.layout.length
-        steps = np.arange(h)[None, :]
-        pos = (last[:, None] - count[:, None] + 1 + steps) % self.buffer_size
+        pos, mask = self._window_positions(last, count)
         rows = self._rows_at(pos, np.broadcast_to(env[:, None], pos.shape))
-        mask = (steps < count[:, None]).astype(np.float32)
         return rows * mask[:, :, None], mask
+
+    def _window_positions(self, last: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Buffer positions (*last.shape, H) of windows of ``count`` transitions ending at ``last``, and their
+        masks (valid rows first)."""
+        steps = np.arange(self.layout.length)
+        positions = (last[..., None] - count[..., None] + 1 + steps) % self.buffer_size
+        return positions, (steps < count[..., None]).astype(np.float32)
 
     def _stored_before(self, inds: np.ndarray) -> np.ndarray:
         """How many transitions older than position ``inds`` the buffer still holds.
@@ -204,10 +208,7 @@ class WindowReplayBuffer(ReplayBuffer):
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         counts = self._counts_at(batch_inds, env_indices)
-        steps = np.arange(self.layout.length)
-        last = np.stack([batch_inds - 1, batch_inds])
-        positions = (last[:, :, None] - counts[:, :, None] + 1 + steps) % self.buffer_size
-        masks = (steps < counts[:, :, None]).astype(np.float32)
+        positions, masks = self._window_positions(np.stack([batch_inds - 1, batch_inds]), counts)
         windows = self.transitions[positions, env_indices[:, None]]  # (2, B, H, D): one gather for s and s'
         windows *= masks[..., None]
         states = np.stack([self.observations[batch_inds, env_indices], self.next_observations[batch_inds, env_indices]])
