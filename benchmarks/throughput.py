@@ -42,7 +42,8 @@ from metazoo.rundir import versions
 from metazoo.train import Trainer
 
 #: The plain gymnasium env each family is compared with.
-RAW_ENVS = {"pendulum": "Pendulum-v1", "cartpole": "CartPole-v1"}
+RAW_ENVS = {"pendulum": "Pendulum-v1", "cartpole": "CartPole-v1",
+            "halfcheetah-volume": "HalfCheetah-v5", "halfcheetah-direction": "HalfCheetah-v5"}
 
 
 def raw_sb3_model(exp: Any, env_id: str, seed: int) -> Any:

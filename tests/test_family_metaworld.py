@@ -169,3 +169,20 @@ def test_smoke_ml10(metaworld, tmp_path):
     results = smoke(tmp_path, "emerald", "sac", "metaworld-ml10")
     check_results(results, ["train", "test"])
     assert set(results["regimes"]["train"]["envs"]) == ML10_TRAIN
+
+
+def test_scripted_reference_opens_doors_through_the_evaluation_path(metaworld):
+    from metazoo_metaworld.reference import scripted_success
+
+    results = scripted_success(sampler("metaworld-ml1-door-open", horizon=200), episodes=2)
+    assert list(results) == ["train", "test"]
+    assert all(r["door-open-v3"]["episodes"] == 2 for r in results.values())
+    assert max(r["door-open-v3"]["success"] for r in results.values()) > 0
+
+
+def test_scripted_reference_refuses_a_family_without_success(capsys):
+    from metazoo_metaworld.reference import main
+
+    assert main(["--family", "pendulum"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "metaworld-*" in err
