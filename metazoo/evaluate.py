@@ -11,10 +11,11 @@ without replacement (shuffled with the evaluation seed). Every episode of every 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.envs import make_vec_env
 from metazoo.interfaces import ActionKind, Agent, Method, TaskDistribution, TaskSampler, TaskSets
@@ -34,18 +35,20 @@ def trial_schedule(n_tasks: int, episodes: int, episodes_per_trial: int, rng: np
 
 def evaluate_distribution(
     agent: Agent, method: Method, sampler: TaskSampler, dist: TaskDistribution, *,
-    action_kind: ActionKind, episodes: int, seed: int,
+    action_kind: ActionKind, episodes: int, seed: int, watch: Callable[[VecEnv], VecEnv] | None = None,
 ) -> dict[str, Any]:
-    """Returns (and success rates) of at least ``episodes`` deterministic episodes on ``dist``."""
+    """Returns (and success rates) of at least ``episodes`` deterministic episodes on ``dist``.
+
+    ``watch``, if given, wraps the raw vector env under the method's wrappers, so that a probe sees
+    what the env does (positions, final observations) while the agent sees what it always sees.
+    """
     k = method.episodes_per_trial
     task_of_trial = trial_schedule(len(dist.tasks), episodes, k, np.random.default_rng(seed))
     n_trials = len(task_of_trial)
     schedules = [[dist.tasks[t]] for t in task_of_trial]
-    venv = method.wrap_env(
-        make_vec_env(sampler, [dist], n_envs=n_trials, action_kind=action_kind, episodes_per_trial=k,
-                     schedules=schedules, seed=seed),
-        training=False,
-    )
+    raw = make_vec_env(sampler, [dist], n_envs=n_trials, action_kind=action_kind, episodes_per_trial=k,
+                       schedules=schedules, seed=seed)
+    venv = method.wrap_env(watch(raw) if watch else raw, training=False)
     obs = venv.reset()
     done_episodes = np.zeros(n_trials, dtype=np.int64)
     returns = np.zeros((n_trials, k))

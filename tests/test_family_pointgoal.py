@@ -9,7 +9,13 @@ import pytest
 from metazoo_pointgoal.config import PointGoalConfig, PointGoalSparseConfig
 from metazoo_pointgoal.envs import PointGoalEnv, goal_of
 from metazoo_pointgoal.reference import blind_path, goals_at, oracle_path, oracle_returns, rewards
-from metazoo_pointgoal.sampler import PointGoalSampler, PointGoalSparseSampler, goal_task
+from metazoo_pointgoal.sampler import (
+    EXTRAPOLATION_ANGLES,
+    TEST_ANGLES,
+    PointGoalSampler,
+    PointGoalSparseSampler,
+    goal_task,
+)
 
 from metazoo.testing import check_task_sampler
 
@@ -102,6 +108,38 @@ def test_the_dense_blind_optimum_beats_every_straight_path_to_a_point_of_the_axi
         straight = oracle_path(np.array([0.0, y]), 20, 0.1)
         assert blind >= rewards(straight, goals, None).sum(axis=1).mean() - 1e-6
     assert blind < oracle_returns(goals, 20, 0.1, None).mean() - 10  # knowing the goal is worth a lot
+
+
+def test_probe_summary_reads_following_and_blind_end_points():
+    from metazoo_pointgoal.probe import summarise
+
+    test = goals_at(TEST_ANGLES)
+    assert summarise(test, test) == pytest.approx({"follow": 1.0, "distance": 0.0, "radius": 1.0})
+    blind = summarise(test, np.tile([0.0, 0.7], (len(test), 1)))
+    assert blind["follow"] == pytest.approx(0.0, abs=1e-9) and blind["radius"] == pytest.approx(0.7)
+    # The extrapolation goals straddle 180 degrees; a fixed end point must still read as blind.
+    beyond = goals_at(EXTRAPOLATION_ANGLES)
+    assert summarise(beyond, np.tile([0.0, 0.7], (len(beyond), 1)))["follow"] == pytest.approx(0.0, abs=1e-9)
+    assert summarise(beyond, 0.5 * beyond)["follow"] == pytest.approx(1.0)
+
+
+def test_probe_records_every_episode_of_a_trained_run(tmp_path):
+    from conftest import smoke_train
+    from metazoo_pointgoal.probe import probe_run
+
+    smoke_train(tmp_path / "run", "varibad", "sac", "point-goal")  # trials of 2 episodes
+    rows = probe_run(tmp_path / "run", ("train", "test"))
+    assert [(r["regime"], r["episode"]) for r in rows] == [("train", 1), ("train", 2), ("test", 1), ("test", 2)]
+    assert all(np.isfinite([r["follow"], r["distance"], r["radius"]]).all() for r in rows)
+    assert all(r["radius"] <= 20 * 0.1 * math.sqrt(2) + 1e-6 for r in rows)  # 20 steps of at most 0.1 per axis
+
+
+def test_probe_refuses_a_missing_run_in_one_line(tmp_path, capsys):
+    from metazoo_pointgoal.probe import main
+
+    assert main([str(tmp_path / "absent")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "absent" in err
 
 
 #: CaDM's and PPO-EP's encoders learn from the dynamics alone (CaDM reads (delta s, a) and predicts s';
