@@ -12,6 +12,7 @@ from metazoo_pointgoal.reference import blind_path, goals_at, oracle_path, oracl
 from metazoo_pointgoal.sampler import (
     EXTRAPOLATION_ANGLES,
     TEST_ANGLES,
+    TRAIN_ANGLES,
     PointGoalSampler,
     PointGoalSparseSampler,
     goal_task,
@@ -123,6 +124,16 @@ def test_probe_summary_reads_following_and_blind_end_points():
     assert summarise(beyond, 0.5 * beyond)["follow"] == pytest.approx(1.0)
 
 
+def test_probe_readout_scores_inputs_that_carry_the_goal_and_inputs_that_do_not():
+    from metazoo_pointgoal.probe import readout_r2
+
+    train, test = goals_at(TRAIN_ANGLES), goals_at(TEST_ANGLES)
+    noise = np.random.default_rng(0).normal(size=(len(train), 3))
+    carrying = readout_r2(np.hstack([train, noise]), train, np.hstack([test, noise[:20]]), test)
+    blind = readout_r2(np.tile([0.0, 0.7], (len(train), 1)), train, np.tile([0.0, 0.7], (len(test), 1)), test)
+    assert carrying > 0.9 and blind <= 0.0
+
+
 def test_probe_records_every_episode_of_a_trained_run(tmp_path):
     from conftest import smoke_train
     from metazoo_pointgoal.probe import probe_run
@@ -130,7 +141,7 @@ def test_probe_records_every_episode_of_a_trained_run(tmp_path):
     smoke_train(tmp_path / "run", "varibad", "sac", "point-goal")  # trials of 2 episodes
     rows = probe_run(tmp_path / "run", ("train", "test"))
     assert [(r["regime"], r["episode"]) for r in rows] == [("train", 1), ("train", 2), ("test", 1), ("test", 2)]
-    assert all(np.isfinite([r["follow"], r["distance"], r["radius"]]).all() for r in rows)
+    assert all(np.isfinite([r["follow"], r["distance"], r["radius"], r["readout"]]).all() for r in rows)
     assert all(r["radius"] <= 20 * 0.1 * math.sqrt(2) + 1e-6 for r in rows)  # 20 steps of at most 0.1 per axis
 
 

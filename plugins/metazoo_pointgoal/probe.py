@@ -11,6 +11,12 @@ trial:
   point turns with the goal, 0 for a task-blind policy, which ends in the same place for every goal.
 - ``distance``: the mean distance from the end point to the goal.
 - ``radius``: the mean distance of the end point from the origin (the goals lie at 1).
+- ``readout``: the R² of the goals from what the policy is given at the episode's last step (the state
+  and whatever the method adds to it: EMERALD's x and z, VariBAD's belief, PEARL's z), by a ridge
+  regression fitted on the training goals' trials. Where it is high and ``follow`` is not, the input
+  carries the goal and the policy does not use it; where both are low, nothing reached the policy. For
+  the recurrent methods (RMF-RL, RNN-HN, VI-HN) the task lives in the policy's hidden state, which this
+  does not see, so their readout reflects only where the episode has taken them.
 
 A method whose return beats plain SAC's without ``follow`` rising has found a better blind path, not
 the goal; one whose second episode follows and first does not explores first and exploits after.
@@ -22,7 +28,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -35,11 +41,11 @@ from metazoo_pointgoal.envs import goal_of
 
 
 class EndPoints(VecEnvWrapper):
-    """Records (task id, episode in trial, final position) of every episode the raw env finishes."""
+    """Records (trial row, episode in trial, final position) of every episode the raw env finishes."""
 
     def __init__(self, venv: VecEnv) -> None:
         super().__init__(venv)
-        self.ends: list[tuple[str, int, np.ndarray]] = []
+        self.ends: list[tuple[int, int, np.ndarray]] = []
 
     def reset(self) -> np.ndarray:
         return self.venv.reset()
@@ -47,10 +53,29 @@ class EndPoints(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         for i in np.flatnonzero(dones):
-            info = infos[i]
-            self.ends.append((info["task"], int(info["episode_in_trial"]),
-                              np.asarray(info["terminal_observation"], dtype=np.float64)))
+            self.ends.append((int(i), int(infos[i]["episode_in_trial"]),
+                              np.asarray(infos[i]["terminal_observation"], dtype=np.float64)))
         return obs, rewards, dones, infos
+
+
+class InputRecorder:
+    """An agent that records every batch of observations it is asked to act on, then lets ``agent`` act."""
+
+    def __init__(self, agent: Any) -> None:
+        self.agent, self.inputs = agent, []
+
+    def predict(self, obs: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, Any]:
+        self.inputs.append(np.array(obs, dtype=np.float64).reshape(len(obs), -1))
+        return self.agent.predict(obs, **kwargs)
+
+
+class Trials(NamedTuple):
+    """One evaluation trial per goal: goals (n, 2), end points (n, k, 2), the policy's input at the last step
+    of each episode (n, k, d)."""
+
+    goals: np.ndarray
+    ends: np.ndarray
+    inputs: np.ndarray
 
 
 def follow_slope(goal_degrees: np.ndarray, end_degrees: np.ndarray) -> float:
@@ -74,22 +99,53 @@ def summarise(goals: np.ndarray, ends: np.ndarray) -> dict[str, float]:
             "radius": float(np.linalg.norm(ends, axis=1).mean())}
 
 
-def end_points(trainer: Any, dist: TaskDistribution, seed: int) -> list[tuple[str, int, np.ndarray]]:
-    """(task id, episode in trial, end point) of one evaluation trial per task of ``dist``."""
+def readout_r2(fit_x: np.ndarray, fit_y: np.ndarray, x: np.ndarray, y: np.ndarray, ridge: float = 1.0) -> float:
+    """R² on (x, y) of a ridge regression of y on x fitted on (fit_x, fit_y), features standardised on fit_x.
+
+    Constant features get unit scale, so a policy input that never varies predicts the mean goal of the
+    fit set and scores at most 0.
+    """
+    mu, sd = fit_x.mean(axis=0), fit_x.std(axis=0)
+    sd = np.where(sd > 1e-8, sd, 1.0)
+    a = np.hstack([(fit_x - mu) / sd, np.ones((len(fit_x), 1))])
+    penalty = ridge * np.eye(a.shape[1])
+    penalty[-1, -1] = 0.0  # the intercept is not shrunk
+    w = np.linalg.solve(a.T @ a + penalty, a.T @ fit_y)
+    pred = np.hstack([(x - mu) / sd, np.ones((len(x), 1))]) @ w
+    return float(1.0 - ((y - pred) ** 2).sum() / ((y - y.mean(axis=0)) ** 2).sum())
+
+
+def run_trials(trainer: Any, dist: TaskDistribution, seed: int) -> Trials:
+    """One evaluation trial per task of ``dist`` through metazoo's evaluation, watched from both sides."""
     watchers: list[EndPoints] = []
 
     def watch(venv: VecEnv) -> VecEnv:
         watchers.append(EndPoints(venv))
         return watchers[-1]
 
-    evaluate_distribution(trainer.agent, trainer.method, trainer.sampler, dist, action_kind=trainer.action_kind,
-                          episodes=len(dist.tasks) * trainer.method.episodes_per_trial, seed=seed, watch=watch)
-    return watchers[-1].ends
+    k, horizon = trainer.method.episodes_per_trial, trainer.sampler.horizon
+    agent = InputRecorder(trainer.agent)
+    result = evaluate_distribution(agent, trainer.method, trainer.sampler, dist, action_kind=trainer.action_kind,
+                                   episodes=len(dist.tasks) * k, seed=seed, watch=watch)
+    by_id = {t.id: goal_of(t) for t in dist.tasks}
+    goals = np.array([by_id[task] for task in result["tasks"]])
+    ends = np.zeros((len(goals), k, 2))
+    for row, episode, end in watchers[-1].ends:
+        if episode < k:
+            ends[row, episode] = end
+    # point-goal episodes never end early, so every trial is at step t of its episode at the same time.
+    inputs = np.stack([agent.inputs[(e + 1) * horizon - 1] for e in range(k)], axis=1)
+    return Trials(goals, ends, inputs)
 
 
 def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extrapolation"),
               seed: int = 0) -> list[dict[str, Any]]:
-    """One row per regime and episode of the trial for the run at ``path`` (its latest checkpoint)."""
+    """One row per regime and episode of the trial for the run at ``path`` (its latest checkpoint).
+
+    ``readout`` is the R² of the regime's goals from the policy's input at the last step of the episode,
+    by a ridge regression fitted on the training goals' trials (so on ``train`` it is a fit, elsewhere a
+    held-out score).
+    """
     from metazoo.train import Trainer
 
     trainer = Trainer.resume(path, Progress(enabled=False))
@@ -98,16 +154,16 @@ def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extr
             raise MetazooError(f"{path} is a {trainer.sampler.name} run; the probe reads point-goal runs")
         if not trainer.load_latest():
             raise RunDirError(f"{path} has no checkpoint to probe; train it first")
+        trials = {regime: [run_trials(trainer, d, seed + 1000 * i) for i, d in enumerate(trainer.sets[regime])]
+                  for regime in dict.fromkeys(["train", *regimes]) if regime in trainer.sets}
+        fit = Trials(*(np.concatenate(parts) for parts in zip(*trials["train"], strict=True)))
         rows = []
         for regime in regimes:
-            for i, dist in enumerate(trainer.sets.get(regime, ())):
-                ends = end_points(trainer, dist, seed + 1000 * i)
-                by_id = {t.id: goal_of(t) for t in dist.tasks}
-                for episode in range(trainer.method.episodes_per_trial):
-                    pairs = [(by_id[task], end) for task, j, end in ends if j == episode]
-                    goals, points = (np.array(x) for x in zip(*pairs, strict=True))
-                    rows.append({"run": Path(path).name, "regime": regime, "episode": episode + 1,
-                                 **summarise(goals, points)})
+            for t in trials.get(regime, ()):
+                for e in range(trainer.method.episodes_per_trial):
+                    rows.append({"run": Path(path).name, "regime": regime, "episode": e + 1,
+                                 **summarise(t.goals, t.ends[:, e]),
+                                 "readout": readout_r2(fit.inputs[:, e], fit.goals, t.inputs[:, e], t.goals)})
         return rows
     finally:
         trainer.run_dir.unlock()
@@ -116,11 +172,12 @@ def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extr
 def markdown(rows: list[dict[str, Any]], command: str) -> str:
     lines = [f"Where each episode ends on point-goal (`{command}`): `follow` is the slope of the end point's "
              "angle on the goal's (1: turns with the goal, 0: task-blind), `distance` the mean distance "
-             "to the goal, `radius` the mean distance from the origin.", "",
-             "| run | regime | episode | follow | distance | radius |", "|---|---|---|---|---|---|"]
+             "to the goal, `radius` the mean distance from the origin, `readout` the R² of the goals from "
+             "the policy's input at the episode's last step (ridge regression fitted on the training goals).", "",
+             "| run | regime | episode | follow | distance | radius | readout |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['run']} | {r['regime']} | {r['episode']} | {r['follow']:.2f} | "
-                     f"{r['distance']:.2f} | {r['radius']:.2f} |")
+                     f"{r['distance']:.2f} | {r['radius']:.2f} | {r['readout']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
