@@ -134,6 +134,19 @@ def test_probe_readout_scores_inputs_that_carry_the_goal_and_inputs_that_do_not(
     assert carrying > 0.9 and blind <= 0.0
 
 
+def test_probe_groups_runs_by_method_with_mean_and_std():
+    from metazoo_pointgoal.probe import by_method, markdown
+
+    def row(method: str, follow: float) -> dict:
+        return {"run": f"{method}-x", "method": method, "agent": "sac", "regime": "test", "episode": 1,
+                "follow": follow, "distance": 0.5, "radius": 1.0, "readout": 0.0}
+
+    grouped = by_method([row("a", 0.2), row("a", 0.4), row("b", 1.0)])
+    assert [(g["method"], g["runs"]) for g in grouped] == [("a", 2), ("b", 1)]
+    assert grouped[0]["follow"] == pytest.approx(0.3) and grouped[0]["follow_std"] == pytest.approx(math.sqrt(0.02))
+    assert "| a | sac | 2 | test | 1 | 0.30 ± 0.14 |" in markdown([row("a", 0.2), row("a", 0.4)], "cmd", grouped=True)
+
+
 def test_probe_records_every_episode_of_a_trained_run(tmp_path):
     from conftest import smoke_train
     from metazoo_pointgoal.probe import probe_run

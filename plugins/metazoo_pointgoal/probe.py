@@ -161,7 +161,8 @@ def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extr
         for regime in regimes:
             for t in trials.get(regime, ()):
                 for e in range(trainer.method.episodes_per_trial):
-                    rows.append({"run": Path(path).name, "regime": regime, "episode": e + 1,
+                    rows.append({"run": Path(path).name, "method": trainer.exp.settings.method,
+                                 "agent": trainer.exp.settings.agent, "regime": regime, "episode": e + 1,
                                  **summarise(t.goals, t.ends[:, e]),
                                  "readout": readout_r2(fit.inputs[:, e], fit.goals, t.inputs[:, e], t.goals)})
         return rows
@@ -169,15 +170,43 @@ def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extr
         trainer.run_dir.unlock()
 
 
-def markdown(rows: list[dict[str, Any]], command: str) -> str:
-    lines = [f"Where each episode ends on point-goal (`{command}`): `follow` is the slope of the end point's "
-             "angle on the goal's (1: turns with the goal, 0: task-blind), `distance` the mean distance "
-             "to the goal, `radius` the mean distance from the origin, `readout` the R² of the goals from "
-             "the policy's input at the episode's last step (ridge regression fitted on the training goals).", "",
-             "| run | regime | episode | follow | distance | radius | readout |", "|---|---|---|---|---|---|---|"]
+METRICS = ("follow", "distance", "radius", "readout")
+LEGEND = ("`follow` is the slope of the end point's angle on the goal's (1: turns with the goal, 0: task-blind), "
+          "`distance` the mean distance to the goal, `radius` the mean distance from the origin, `readout` the "
+          "R² of the goals from the policy's input at the episode's last step (ridge regression fitted on the "
+          "training goals).")
+
+
+def by_method(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows averaged over the runs of each (method, agent, regime, episode): mean and std of every metric."""
+    groups: dict[tuple[str, str, str, int], list[dict[str, Any]]] = {}
     for r in rows:
-        lines.append(f"| {r['run']} | {r['regime']} | {r['episode']} | {r['follow']:.2f} | "
-                     f"{r['distance']:.2f} | {r['radius']:.2f} | {r['readout']:.2f} |")
+        groups.setdefault((r["method"], r["agent"], r["regime"], r["episode"]), []).append(r)
+    out = []
+    for (method, agent, regime, episode), members in groups.items():
+        row: dict[str, Any] = {"method": method, "agent": agent, "regime": regime, "episode": episode,
+                               "runs": len(members)}
+        for m in METRICS:
+            values = np.array([r[m] for r in members])
+            row[m], row[f"{m}_std"] = float(values.mean()), float(values.std(ddof=1)) if len(values) > 1 else 0.0
+        out.append(row)
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], command: str, *, grouped: bool = False) -> str:
+    """The probe's table: one row per run, or per method (mean ± std over its runs) when ``grouped``."""
+    lines = [f"Where each episode ends on point-goal (`{command}`): {LEGEND}", ""]
+    if grouped:
+        lines += ["| method | agent | runs | regime | episode | " + " | ".join(METRICS) + " |",
+                  "|---|---|---|---|---|" + "---|" * len(METRICS)]
+        for r in by_method(rows):
+            cells = " | ".join(f"{r[m]:.2f} ± {r[m + '_std']:.2f}" for m in METRICS)
+            lines.append(f"| {r['method']} | {r['agent']} | {r['runs']} | {r['regime']} | {r['episode']} | {cells} |")
+    else:
+        lines += ["| run | regime | episode | " + " | ".join(METRICS) + " |", "|---|---|---|" + "---|" * len(METRICS)]
+        for r in rows:
+            cells = " | ".join(f"{r[m]:.2f}" for m in METRICS)
+            lines.append(f"| {r['run']} | {r['regime']} | {r['episode']} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
@@ -185,6 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", help="run folders of point-goal runs")
     p.add_argument("--regimes", default="train,test,extrapolation", help="comma-separated regimes")
+    p.add_argument("--by-method", action="store_true", help="one row per method: mean ± std over its runs")
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
     rows: list[dict[str, Any]] = []
@@ -195,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     except MetazooError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    text = markdown(rows, " ".join(["python -m metazoo_pointgoal.probe", *(argv or sys.argv[1:])]))
+    command = f"python -m metazoo_pointgoal.probe --regimes {args.regimes}" + (" --by-method" if args.by_method else "")
+    text = markdown(rows, f"{command}, {len(args.runs)} runs", grouped=args.by_method)
     print(text)
     if args.out:
         Path(args.out).write_text(text)
