@@ -182,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
                 row = {"method": method, "agent": agent,
                        "status": f"failed: {type(exc).__name__}: {str(exc).splitlines()[0][:100] if str(exc) else ''}"}
             rows.append(row)
-            print(f"[throughput] {method} {agent}: {row.get('status', 'ok')}", file=sys.stderr, flush=True)
+            # The row's own table line at once, so that a grid stopped half-way keeps what it measured.
+            print(f"[throughput] {markdown([row], '').splitlines()[-1]}", file=sys.stderr, flush=True)
     v = versions()
     header = (f"Throughput on {args.family}, {args.chunks} alternating rounds of {args.chunk_steps} env steps "
               f"(`{' '.join(['python', 'benchmarks/throughput.py', *(argv or sys.argv[1:])])}`); "
