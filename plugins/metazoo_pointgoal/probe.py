@@ -11,12 +11,12 @@ trial:
   point turns with the goal, 0 for a task-blind policy, which ends in the same place for every goal.
 - ``distance``: the mean distance from the end point to the goal.
 - ``radius``: the mean distance of the end point from the origin (the goals lie at 1).
-- ``readout``: the R² of the goals from what the policy is given at the episode's last step (the state
-  and whatever the method adds to it: EMERALD's x and z, VariBAD's belief, PEARL's z), by a ridge
-  regression fitted on the training goals' trials. Where it is high and ``follow`` is not, the input
-  carries the goal and the policy does not use it; where both are low, nothing reached the policy. For
-  the recurrent methods (RMF-RL, RNN-HN, VI-HN) the task lives in the policy's hidden state, which this
-  does not see, so their readout reflects only where the episode has taken them.
+- ``readout``: the R² of the goals from the features the policy network is given at the episode's last
+  step (its features extractor's output: the state and whatever the method derives from the history,
+  EMERALD's x and z, VariBAD's belief, PEARL's sampled z, the recurrent methods' readout of their hidden
+  state), by a ridge regression fitted on the training goals' trials. Where it is high and ``follow`` is
+  not, the policy is given the goal and does not use it; where both are low, nothing about the goal
+  reached the policy.
 
 A method whose return beats plain SAC's without ``follow`` rising has found a better blind path, not
 the goal; one whose second episode follows and first does not explores first and exploits after.
@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import torch
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.errors import MetazooError, RunDirError
@@ -59,14 +60,31 @@ class EndPoints(VecEnvWrapper):
 
 
 class InputRecorder:
-    """An agent that records every batch of observations it is asked to act on, then lets ``agent`` act."""
+    """An agent that records, at every step, the features its policy network is given, then lets ``agent`` act.
+
+    The features are the output of the actor's features extractor (SAC's actor, PPO's policy), on the
+    observation as the agent receives it and, for the recurrent methods, with the hidden state the
+    evaluation carries: the state and whatever the method derives from its history (EMERALD's x and z,
+    VariBAD's belief, PEARL's sampled z, RMF-RL's and the hypernetworks' recurrent readout).
+    """
 
     def __init__(self, agent: Any) -> None:
         self.agent, self.inputs = agent, []
 
     def predict(self, obs: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, Any]:
-        self.inputs.append(np.array(obs, dtype=np.float64).reshape(len(obs), -1))
+        self.inputs.append(policy_features(self.agent.model.policy, obs, kwargs.get("state")))
         return self.agent.predict(obs, **kwargs)
+
+
+@torch.no_grad()
+def policy_features(policy: Any, obs: np.ndarray, state: Any) -> np.ndarray:
+    """What the policy network of an SB3 ``policy`` reads for ``obs`` (and a carried ``state``), (n, d)."""
+    extractor = policy.actor.features_extractor if hasattr(policy, "actor") else policy.pi_features_extractor
+    flat = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
+    if state is not None and hasattr(extractor, "layout") and hasattr(extractor.layout, "with_hidden"):
+        flat = extractor.layout.with_hidden(flat, state)
+    out = extractor(torch.as_tensor(np.asarray(flat, dtype=np.float32), device=policy.device))
+    return out.cpu().numpy().astype(np.float64).reshape(len(obs), -1)
 
 
 class Trials(NamedTuple):
