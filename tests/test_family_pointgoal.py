@@ -147,11 +147,12 @@ def test_probe_groups_runs_by_method_with_mean_and_std():
     assert "| a | sac | 2 | test | 1 | 0.30 ± 0.14 |" in markdown([row("a", 0.2), row("a", 0.4)], "cmd", grouped=True)
 
 
-def test_probe_records_every_episode_of_a_trained_run(tmp_path):
+@pytest.mark.parametrize("method", ["varibad", "rmf"])  # a belief in the observation; a carried GRU state
+def test_probe_records_every_episode_of_a_trained_run(tmp_path, method):
     from conftest import smoke_train
     from metazoo_pointgoal.probe import probe_run
 
-    smoke_train(tmp_path / "run", "varibad", "sac", "point-goal")  # trials of 2 episodes
+    smoke_train(tmp_path / "run", method, "sac", "point-goal")  # trials of 2 episodes
     rows = probe_run(tmp_path / "run", ("train", "test"))
     assert [(r["regime"], r["episode"]) for r in rows] == [("train", 1), ("train", 2), ("test", 1), ("test", 2)]
     assert all(np.isfinite([r["follow"], r["distance"], r["radius"], r["readout"]]).all() for r in rows)
