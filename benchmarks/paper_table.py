@@ -15,7 +15,15 @@ from __future__ import annotations
 import argparse
 import math
 
-from metazoo.report import ORACLE_METHOD, Entry, collect, load_runs, mark_gap_closed, mean_spread_text
+from metazoo.report import (
+    ORACLE_METHOD,
+    Entry,
+    collect,
+    gap_text,
+    load_runs,
+    mark_gap_closed,
+    mean_spread_text,
+)
 
 #: Paper Table 1 (moderate, extreme) and Table 2 (HalfCheetah direction, one number).
 PAPER = {
@@ -78,7 +86,7 @@ def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
     """A row's cells of one regime: mean ± std (the mean alone for one seed), then (with an oracle row) gap closed and p against plain."""
     shown = [mean_spread_text(scale * entry.mean, scale * entry.std, entry.n) if entry else ""]
     if gapped:
-        shown += ["" if entry is None or math.isnan(entry.gap) else f"{entry.gap:.0f}%",
+        shown += ["" if entry is None else gap_text(entry.gap),
                   "" if entry is None or math.isnan(entry.p_plain) else f"{entry.p_plain:.2g}"]
     return shown
 

@@ -216,9 +216,19 @@ def mark_best(entries: Sequence[Entry], alpha: float = 0.01) -> None:
 
 
 def gap_closed(value: float, plain: float, oracle: float) -> float:
-    """``(value - plain) / (oracle - plain)`` in %: 0 is plain PPO / SAC, 100 the oracle; NaN if they tie."""
+    """``(value - plain) / (oracle - plain)`` in %: 0 is plain PPO / SAC, 100 the oracle.
+
+    NaN unless the oracle is above plain: then there is no gap to close (CartPole's oracle, at the cpu
+    preset, does worse than plain SAC on the unseen tasks), and a ratio over a negative span would read
+    a method worse than plain as closing the gap.
+    """
     span = oracle - plain
-    return 100.0 * (value - plain) / span if span != 0 else math.nan
+    return 100.0 * (value - plain) / span if span > 0 else math.nan
+
+
+def gap_text(gap: float) -> str:
+    """A gap-closed cell: the whole percent (``-0.3`` reads ``0%``), blank where the gap is undefined."""
+    return "" if math.isnan(gap) else f"{round(gap) + 0}%"
 
 
 def mark_gap_closed(entries: Sequence[Entry]) -> None:
@@ -272,7 +282,7 @@ def _gap_cells(e: Entry | None) -> list[str]:
     """The gap-closed and p-against-plain cells of one row (blank where undefined)."""
     if e is None:
         return ["", ""]
-    return ["" if math.isnan(e.gap) else f"{e.gap:.0f}%", "" if math.isnan(e.p_plain) else f"{e.p_plain:.2g}"]
+    return [gap_text(e.gap), "" if math.isnan(e.p_plain) else f"{e.p_plain:.2g}"]
 
 
 def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
@@ -288,7 +298,8 @@ def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
     ns = {e.n for e in entries}
     common_n = ns.pop() if len(ns) == 1 else None
     index = {(e.column, (e.agent, e.method, e.preset)): e for e in entries}
-    gapped = {e.column for e in entries if not math.isnan(e.gap)}
+    gapped = ({e.column for e in entries if e.method == ORACLE_METHOD}
+              & {e.column for e in entries if e.method == PLAIN_METHOD})
     head = ["method"]
     for c in cols:
         name = " ".join(x for x in c if x)
@@ -623,5 +634,5 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_report)
 
 
-__all__ = ["Entry", "Run", "add_parser", "collect", "gap_closed", "iqm_with_ci", "load_runs", "mark_best",
+__all__ = ["Entry", "Run", "add_parser", "collect", "gap_closed", "gap_text", "iqm_with_ci", "load_runs", "mark_best",
            "mark_gap_closed", "markdown_table", "pca_project", "write_report"]

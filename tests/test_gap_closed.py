@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from scipy.stats import ttest_ind
 
-from metazoo.report import Entry, gap_closed, mark_gap_closed, markdown_table
+from metazoo.report import Entry, gap_closed, gap_text, mark_gap_closed, markdown_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -26,6 +26,12 @@ def test_gap_closed_is_the_share_of_the_plain_to_oracle_distance():
     assert gap_closed(-5.0, plain=-15.0, oracle=-5.0) == pytest.approx(100.0)
     assert gap_closed(-20.0, plain=-15.0, oracle=-5.0) == pytest.approx(-50.0)  # worse than plain: negative
     assert math.isnan(gap_closed(-3.0, plain=-5.0, oracle=-5.0))  # no gap to close
+    assert math.isnan(gap_closed(150.0, plain=180.0, oracle=80.0))  # an oracle below plain leaves no gap either
+
+
+def test_gap_cells_read_whole_percent_without_a_negative_zero():
+    assert gap_text(-0.3) == "0%" and gap_text(49.6) == "50%" and gap_text(-12.4) == "-12%"
+    assert gap_text(math.nan) == ""
 
 
 def test_every_row_gets_its_gap_and_welch_p_against_plain_of_its_agent():
