@@ -191,8 +191,8 @@ def probe_run(path: str | Path, regimes: Sequence[str] = ("train", "test", "extr
 METRICS = ("follow", "distance", "radius", "readout")
 LEGEND = ("`follow` is the slope of the end point's angle on the goal's (1: turns with the goal, 0: task-blind), "
           "`distance` the mean distance to the goal, `radius` the mean distance from the origin, `readout` the "
-          "R² of the goals from the policy's input at the episode's last step (ridge regression fitted on the "
-          "training goals).")
+          "R² of the goals from the features the policy network is given at the episode's last step (ridge "
+          "regression fitted on the training goals).")
 
 
 def by_method(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
