@@ -159,7 +159,8 @@ def test_smoke_ml1(metaworld, tmp_path, method, agent):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("method", "agent"), method_agent_pairs())
+# The oracle refuses Meta-World by design: its goals are not numeric task parameters (tests/test_oracle.py).
+@pytest.mark.parametrize(("method", "agent"), [p for p in method_agent_pairs() if p[0] != "oracle"])
 def test_smoke_every_method_and_agent_on_ml1(metaworld, tmp_path, method, agent):
     check_results(smoke(tmp_path, method, agent, "metaworld-ml1-door-open"), ["train", "test"])
 
