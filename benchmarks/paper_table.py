@@ -13,13 +13,12 @@ A family with ``oracle`` runs also gets, per regime, each row's gap closed, (met
 from __future__ import annotations
 
 import argparse
-import math
 
 from metazoo.report import (
     ORACLE_METHOD,
     Entry,
     collect,
-    gap_text,
+    gap_cells,
     load_runs,
     mark_gap_closed,
     mean_spread_text,
@@ -86,8 +85,7 @@ def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
     """A row's cells of one regime: mean ± std (the mean alone for one seed), then (with an oracle row) gap closed and p against plain."""
     shown = [mean_spread_text(scale * entry.mean, scale * entry.std, entry.n) if entry else ""]
     if gapped:
-        shown += ["" if entry is None else gap_text(entry.gap),
-                  "" if entry is None or math.isnan(entry.p_plain) else f"{entry.p_plain:.2g}"]
+        shown += gap_cells(entry)
     return shown
 
 

@@ -142,13 +142,15 @@ def markdown(rows: list[dict[str, Any]], header: str) -> str:
              "metazoo / raw, wall | "
              "offline transitions | offline phase s | ARM fit transitions x epochs / s | status |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(
-            f"| {r['method']} | {r['agent']} | {_num(r.get('metazoo'))} | {_num(r.get('raw'))} | "
+    return "\n".join([*lines, *map(table_row, rows)]) + "\n"
+
+
+def table_row(r: dict[str, Any]) -> str:
+    """One row's line of the Markdown table."""
+    return (f"| {r['method']} | {r['agent']} | {_num(r.get('metazoo'))} | {_num(r.get('raw'))} | "
             f"{_num(r.get('ratio_cpu'), 2)} | {_num(r.get('ratio_wall'), 2)} | "
             f"{_num(r.get('offline'))} | {_num(r.get('pretrain_s'), 1)} | {_num(r.get('fit_rate'))} | "
             f"{r.get('status', 'ok')} |")
-    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -183,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
                        "status": f"failed: {type(exc).__name__}: {str(exc).splitlines()[0][:100] if str(exc) else ''}"}
             rows.append(row)
             # The row's own table line at once, so that a grid stopped half-way keeps what it measured.
-            print(f"[throughput] {markdown([row], '').splitlines()[-1]}", file=sys.stderr, flush=True)
+            print(f"[throughput] {table_row(row)}", file=sys.stderr, flush=True)
     v = versions()
     header = (f"Throughput on {args.family}, {args.chunks} alternating rounds of {args.chunk_steps} env steps "
               f"(`{' '.join(['python', 'benchmarks/throughput.py', *(argv or sys.argv[1:])])}`); "

@@ -33,6 +33,11 @@ def trial_schedule(n_tasks: int, episodes: int, episodes_per_trial: int, rng: np
     return np.tile(order, per_task).tolist()
 
 
+def distribution_seed(seed: int, regime_index: int, dist_index: int) -> int:
+    """The evaluation seed of the ``dist_index``-th environment of the ``regime_index``-th regime."""
+    return seed + 1000 * regime_index + dist_index
+
+
 def evaluate_distribution(
     agent: Agent, method: Method, sampler: TaskSampler, dist: TaskDistribution, *,
     action_kind: ActionKind, episodes: int, seed: int, watch: Callable[[VecEnv], VecEnv] | None = None,
@@ -92,7 +97,7 @@ def evaluate(
             continue
         envs = {
             d.name: evaluate_distribution(agent, method, sampler, d, action_kind=action_kind,
-                                          episodes=episodes, seed=seed + 1000 * r + i)
+                                          episodes=episodes, seed=distribution_seed(seed, r, i))
             for i, d in enumerate(dists)
         }
         every = np.concatenate([np.asarray(e["returns"]) for e in envs.values()])

@@ -278,7 +278,7 @@ def _cell_text(e: Entry, common_n: int | None, spread: str) -> str:
     return f"**{text}**" if e.bold else text
 
 
-def _gap_cells(e: Entry | None) -> list[str]:
+def gap_cells(e: Entry | None) -> list[str]:
     """The gap-closed and p-against-plain cells of one row (blank where undefined)."""
     if e is None:
         return ["", ""]
@@ -310,7 +310,7 @@ def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
         for c in cols:
             e = index.get((c, row))
             cells.append(_cell_text(e, common_n, spread) if e else "")
-            cells += _gap_cells(e) if c in gapped else []
+            cells += gap_cells(e) if c in gapped else []
         lines.append("| " + " | ".join(cells) + " |")
     seeds = f"{common_n} seed{'s' if common_n != 1 else ''}" if common_n else "n seeds"
     what = "standard error" if spread == "sem" else "std"
@@ -634,5 +634,5 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_report)
 
 
-__all__ = ["Entry", "Run", "add_parser", "collect", "gap_closed", "gap_text", "iqm_with_ci", "load_runs", "mark_best",
-           "mark_gap_closed", "markdown_table", "pca_project", "write_report"]
+__all__ = ["Entry", "Run", "add_parser", "collect", "gap_cells", "gap_closed", "gap_text", "iqm_with_ci",
+           "load_runs", "mark_best", "mark_gap_closed", "markdown_table", "pca_project", "write_report"]

@@ -20,7 +20,7 @@ import numpy as np
 
 from metazoo import plugins
 from metazoo.envs import spec_of
-from metazoo.evaluate import evaluate_distribution
+from metazoo.evaluate import distribution_seed, evaluate_distribution
 from metazoo.interfaces import TaskSampler
 
 
@@ -55,7 +55,7 @@ def scripted_success(sampler: TaskSampler, episodes: int, seed: int = 0) -> dict
         for i, dist in enumerate(dists):
             agent = ScriptedPolicyAgent(scripted_policy(dist.name))
             result = evaluate_distribution(agent, method, sampler, dist, action_kind="continuous",
-                                           episodes=episodes, seed=seed + 1000 * r + i)
+                                           episodes=episodes, seed=distribution_seed(seed, r, i))
             out[regime][dist.name] = {"success": result["success"], "mean": result["mean"],
                                       "episodes": len(result["returns"])}
     return out
