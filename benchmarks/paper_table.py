@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from metazoo.report import (
+from metazoo.apps.report import (
     ORACLE_METHOD,
     Entry,
     collect,

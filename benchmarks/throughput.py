@@ -34,7 +34,7 @@ from typing import Any
 import torch
 
 from metazoo import plugins
-from metazoo.bench import overrides_for
+from metazoo.apps.bench import overrides_for
 from metazoo.datasets import collect_random
 from metazoo.experiment import choose_action_kind, resolve
 from metazoo.progress import Progress

@@ -4,7 +4,7 @@ What a plugin author needs::
 
     from metazoo import hookimpl, Method, ComponentConfig
 
-Everything else lives in submodules (``metazoo.envs``, ``metazoo.history``, ``metazoo.testing``).
+Everything else lives in submodules (``metazoo.envs``, ``metazoo.history``, ``metazoo.apps.testing``).
 """
 
 from metazoo.config import ComponentConfig, ExperimentSettings

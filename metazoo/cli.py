@@ -143,7 +143,7 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 #: Core modules that add their own subcommand through ``add_parser(subparsers)``. They keep heavy
 #: imports inside their handlers, so that ``metazoo --help`` stays fast.
-CORE_COMMAND_MODULES = ("metazoo.tune", "metazoo.bench", "metazoo.report")
+CORE_COMMAND_MODULES = ("metazoo.apps.tune", "metazoo.apps.bench", "metazoo.apps.report")
 
 
 def _add_core_commands(sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from metazoo import plugins
-from metazoo.testing import fake_vec_env
+from metazoo.apps.testing import fake_vec_env
 
 SMALL = {"sac": {"learning_starts": 8, "buffer_size": 500, "batch_size": 16},
          "ppo": {"n_envs": 1, "n_steps": 32, "batch_size": 16, "n_epochs": 2}}

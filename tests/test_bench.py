@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from metazoo.bench import (
+from metazoo.apps.bench import (
     Cell,
     GridSettings,
     _claim,
@@ -158,7 +158,7 @@ def test_killed_worker_then_rerun_completes_the_grid_without_running_a_cell_twic
 
 def test_ray_executor_runs_the_tiny_grid(tmp_path):
     ray = pytest.importorskip("ray")
-    from metazoo.report import write_report
+    from metazoo.apps.report import write_report
 
     out = tmp_path / "grid"
     cells, _ = expand_grid(["none", "emerald"], ["ppo"], ["cartpole"], [0, 1], "cpu")

@@ -6,7 +6,7 @@ from __future__ import annotations
 from conftest import smoke_train
 from metazoo_agents.agent import PPOAgent, SACAgent
 
-from metazoo.testing import fake_vec_env, small_agent_config
+from metazoo.apps.testing import fake_vec_env, small_agent_config
 
 
 def test_ppo_cuts_its_last_rollout_and_learns_from_it():

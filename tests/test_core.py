@@ -22,6 +22,30 @@ def test_importing_the_core_imports_no_plugin():
     assert out.stdout.strip() == "[]"
 
 
+def test_the_kernel_never_imports_the_applications():
+    """``metazoo/*.py`` is the kernel and ``metazoo.apps`` is built on it, never the other way round. The one
+    exception is the command line, ``metazoo/cli.py``, which puts the applications' subcommands beside the
+    kernel's."""
+    import ast
+
+    import metazoo
+
+    kernel = [p for p in Path(metazoo.__file__).parent.glob("*.py") if p.name != "cli.py"]
+    offenders = []
+    for path in kernel:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                modules = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                modules = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+            else:
+                continue
+            if any(m == "metazoo.apps" or m.startswith("metazoo.apps.") for m in modules):
+                offenders.append(f"{path.name}:{node.lineno}")
+    assert len(kernel) > 10
+    assert offenders == []
+
+
 def test_the_core_never_branches_on_a_component_name():
     import pathlib
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from metazoo_emerald.diagnose import main, task_snr
 
-from metazoo.testing import fake_dataset
+from metazoo.apps.testing import fake_dataset
 
 H = 5
 

@@ -9,7 +9,7 @@ from metazoo_emerald.config import EmeraldConfig
 from metazoo_emerald.diagnose import linear_task_signal, main, task_probe, task_values
 from metazoo_emerald.method import Emerald
 
-from metazoo.testing import fake_dataset
+from metazoo.apps.testing import fake_dataset
 
 TASKS = np.repeat(np.arange(6), 100)
 MASS = np.linspace(0.5, 1.5, 6)

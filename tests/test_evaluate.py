@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from metazoo import plugins
+from metazoo.apps.testing import FakeTaskSampler, fake_spec
 from metazoo.evaluate import evaluate_distribution, trial_schedule
-from metazoo.testing import FakeTaskSampler, fake_spec
 
 
 @pytest.mark.parametrize(("n_tasks", "episodes", "k", "trials"), [

@@ -18,7 +18,7 @@ from metazoo_pointgoal.sampler import (
     goal_task,
 )
 
-from metazoo.testing import check_task_sampler
+from metazoo.apps.testing import check_task_sampler
 
 
 def _env(degrees: float, goal_radius: float | None = None) -> PointGoalEnv:

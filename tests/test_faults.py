@@ -26,11 +26,11 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo import plugins
+from metazoo.apps.testing import make_plugin
 from metazoo.errors import RunDirError, TrainingDivergedError
 from metazoo.interfaces import Method
 from metazoo.plugins import PluginImportWarning
 from metazoo.rundir import RunDir
-from metazoo.testing import make_plugin
 from metazoo.train import Trainer
 
 COUNTER_ENV = "METAZOO_TEST_STEP_COUNTER"

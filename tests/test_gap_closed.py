@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from scipy.stats import ttest_ind
 
-from metazoo.report import Entry, gap_closed, gap_text, mark_gap_closed, markdown_table
+from metazoo.apps.report import Entry, gap_closed, gap_text, mark_gap_closed, markdown_table
 
 ROOT = Path(__file__).resolve().parent.parent
 

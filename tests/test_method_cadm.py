@@ -11,10 +11,10 @@ from metazoo_cadm.config import CadmConfig
 from metazoo_cadm.method import Cadm, ModelData
 
 from metazoo import plugins
+from metazoo.apps.testing import check_method
 from metazoo.datasets import TransitionDataset
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.interfaces import EnvSpec
-from metazoo.testing import check_method
 
 SMALL = CadmConfig(context_hidden=[16, 8], dynamics_hidden=[16, 16], ensemble_size=2, offline_steps=200,
                    epochs=1, batch_size=16)

@@ -11,8 +11,8 @@ from metazoo_ep.config import EpConfig
 from metazoo_ep.method import Ep
 
 from metazoo import plugins
+from metazoo.apps.testing import check_method
 from metazoo.envs import make_vec_env, spec_of
-from metazoo.testing import check_method
 
 SMALL = EpConfig(probe_hidden=[8], embedding_hidden=[16], model_hidden=[16], offline_steps=100,
                  probe_iterations=2, probe_batch=2, prediction_batch=8)

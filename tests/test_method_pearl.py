@@ -11,9 +11,9 @@ from metazoo_pearl.config import PearlConfig
 from metazoo_pearl.method import Pearl
 from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior, observation_noise
 
+from metazoo.apps.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 from metazoo.interfaces import AgentInfo
 from metazoo.sequences import WindowLayout, shared_rows
-from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 
 SMALL = PearlConfig(latent_dim=3, encoder_hidden=[16], context_size=4)
 

@@ -10,8 +10,8 @@ from metazoo_agents.agent import PPOAgent, SACAgent
 from metazoo_rmf.config import RMFConfig
 from metazoo_rmf.method import RMF
 
+from metazoo.apps.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 from metazoo.interfaces import AgentInfo
-from metazoo.testing import check_method, fake_spec, fake_vec_env, small_agent_config
 
 SMALL = RMFConfig(sequence_length=5, hidden_size=8, action_embedding=4, reward_embedding=4, obs_embedding=4,
                   episodes_per_trial=1)

@@ -12,9 +12,9 @@ from metazoo_rnnhn.method import RNNHN
 from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperNetwork, HyperSACPolicy, RecurrentTaskEncoder
 from torch import nn
 
+from metazoo.apps.testing import check_method
 from metazoo.interfaces import AgentInfo, EnvSpec
 from metazoo.recurrent import CarryLayout, SequenceReplayBuffer, SequenceRolloutBuffer
-from metazoo.testing import check_method
 
 SMALL = RNNHNConfig(sequence_length=6, hidden_size=16, task_embed_dim=5)
 

@@ -12,11 +12,11 @@ from metazoo_stacked.method import Stacked
 from metazoo_stacked.networks import StackedExtractor
 
 from metazoo import plugins
+from metazoo.apps.testing import check_method
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.history import transition_rows
 from metazoo.interfaces import AgentInfo
 from metazoo.sequences import WindowReplayBuffer
-from metazoo.testing import check_method
 
 
 def test_window_holds_exactly_the_last_10_transitions_of_the_episode_after_a_reset():

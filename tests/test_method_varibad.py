@@ -13,11 +13,11 @@ from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from torch.distributions import Normal, kl_divergence
 
 from metazoo import plugins
+from metazoo.apps.testing import check_method
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.experiment import resolve
 from metazoo.history import transition_rows
 from metazoo.interfaces import AgentInfo
-from metazoo.testing import check_method
 
 SMALL = VariBADConfig(latent_dim=3, hidden_size=16, batch_trials=2, subsample_elbos=5, subsample_decodes=5,
                       update_every=16, decode_state=True)

@@ -15,8 +15,8 @@ from metazoo_vihn.config import VIHNConfig
 from metazoo_vihn.method import VIHN
 from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
+from metazoo.apps.testing import check_method
 from metazoo.interfaces import AgentInfo, EnvSpec
-from metazoo.testing import check_method
 
 SMALL = VIHNConfig(latent_dim=3, hidden_size=16, batch_trials=2, subsample_elbos=5, subsample_decodes=5,
                    update_every=16, task_embed_dim=6)

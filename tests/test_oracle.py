@@ -9,10 +9,10 @@ from metazoo_oracle.method import Oracle, TaskScale
 from metazoo_pointgoal.config import PointGoalConfig
 from metazoo_pointgoal.sampler import PointGoalSampler, goal_task
 
+from metazoo.apps.testing import check_method
 from metazoo.envs import make_vec_env, spec_of
 from metazoo.errors import ConfigError, IncompatibleError
 from metazoo.interfaces import PretrainContext, Task, TaskDistribution
-from metazoo.testing import check_method
 
 HORIZON = 3
 

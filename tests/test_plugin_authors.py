@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from metazoo import hookimpl, plugins
+from metazoo.apps.testing import FakeTaskSampler, make_plugin
 from metazoo.plugins import PluginHookWarning, PluginRegistrationWarning
-from metazoo.testing import FakeTaskSampler, make_plugin
 
 PLUGIN_SOURCE = '''
 from metazoo import Method, hookimpl

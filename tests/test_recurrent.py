@@ -13,9 +13,9 @@ from metazoo_rnnhn.config import RNNHNConfig
 from metazoo_rnnhn.method import RNNHN
 from metazoo_rnnhn.networks import RecurrentTaskEncoder
 
+from metazoo.apps.testing import fake_spec, fake_vec_env, small_agent_config
 from metazoo.interfaces import AgentInfo, EnvSpec
 from metazoo.recurrent import ACTOR_SLOT, CRITIC_SLOT, CarryLayout, SequenceReplayBuffer, find_carry_env
-from metazoo.testing import fake_spec, fake_vec_env, small_agent_config
 
 HORIZON, TRIAL = 8, 2  # the fake env's episodes, two per trial: 16 steps
 RMF_SMALL = RMFConfig(sequence_length=5, burn_in=3, hidden_size=8,

@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean, ttest_ind
 
-from metazoo.cli import main
-from metazoo.errors import ConfigError
-from metazoo.report import (
+from metazoo.apps.report import (
     collect,
     find_runs,
     iqm_with_ci,
@@ -24,6 +22,8 @@ from metazoo.report import (
     pca_project,
     write_report,
 )
+from metazoo.cli import main
+from metazoo.errors import ConfigError
 
 # per (agent, method): regime -> per-seed scores; each regime has two envs at score -/+ 10.
 SCORES = {
@@ -169,9 +169,9 @@ def test_report_cli(runs_root, tmp_path, capsys):
 
 
 def test_latent_pca_of_a_trained_emerald_run(tmp_path):
+    from metazoo.apps.report import latent_pca
     from metazoo.experiment import resolve
     from metazoo.progress import Progress
-    from metazoo.report import latent_pca
     from metazoo.train import Trainer
 
     exp = resolve(method="emerald", agent="ppo", family="cartpole", overrides=[

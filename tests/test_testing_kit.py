@@ -14,8 +14,7 @@ from metazoo_plain.config import PlainConfig
 from metazoo_plain.method import Plain
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from metazoo.interfaces import Encoder, Method, TaskDistribution
-from metazoo.testing import (
+from metazoo.apps.testing import (
     ContractError,
     FakeTaskEnv,
     FakeTaskSampler,
@@ -27,6 +26,7 @@ from metazoo.testing import (
     fake_vec_env,
     make_plugin,
 )
+from metazoo.interfaces import Encoder, Method, TaskDistribution
 
 pytest_plugins = ["pytester"]
 
@@ -389,7 +389,7 @@ def test_the_pytest_plugin_registers_for_one_test_only(pytester, monkeypatch):
     monkeypatch.setenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", "1")
     pytester.makepyfile(test_inner="""
         from metazoo import plugins
-        from metazoo.testing import FakeTaskSampler
+        from metazoo.apps.testing import FakeTaskSampler
         from metazoo_plain.method import Plain
 
         class Mine(Plain):
@@ -409,5 +409,5 @@ def test_the_pytest_plugin_registers_for_one_test_only(pytester, monkeypatch):
         def test_gone_afterwards():
             assert "mine" not in plugins.registry().names("method")
     """)
-    result = pytester.runpytest("-p", "metazoo.pytest_plugin", "-p", "no:cacheprovider", "-q")
+    result = pytester.runpytest("-p", "metazoo.apps.pytest_plugin", "-p", "no:cacheprovider", "-q")
     result.assert_outcomes(passed=2)

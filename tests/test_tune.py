@@ -19,9 +19,7 @@ import yaml
 from metazoo_classic.sampler import CartPoleSampler, PendulumSampler
 
 from metazoo import cli, hookimpl, plugins
-from metazoo.errors import ConfigError
-from metazoo.experiment import task_set_hashes
-from metazoo.tune import (
+from metazoo.apps.tune import (
     SHARED_SPACE,
     SKIPPED,
     VALIDATION,
@@ -36,6 +34,8 @@ from metazoo.tune import (
     validation_split,
     verdict,
 )
+from metazoo.errors import ConfigError
+from metazoo.experiment import task_set_hashes
 
 TINY = ["experiment.total_steps=64", "experiment.eval_every=64", "experiment.eval_episodes=1", "agent.n_envs=1",
         "agent.n_steps=32", "agent.batch_size=32", "agent.n_epochs=1"]

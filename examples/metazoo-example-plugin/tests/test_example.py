@@ -3,7 +3,7 @@
 from metazoo_example.family import GoalOneD
 from metazoo_example.method import ContextMean
 
-from metazoo.testing import check_method, check_task_sampler
+from metazoo.apps.testing import check_method, check_task_sampler
 
 
 def test_family_contract():

@@ -4,7 +4,7 @@ Contract checks build a component the way metazoo does, exercise its protocol on
 and raise ``ContractError`` (an AssertionError, so pytest shows it plainly) whose message names
 the component, what is wrong and what to fix::
 
-    from metazoo.testing import check_encoder, check_method, check_task_sampler
+    from metazoo.apps.testing import check_encoder, check_method, check_task_sampler
 
     def test_my_plugin():
         check_task_sampler(MyFamily)

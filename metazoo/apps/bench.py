@@ -403,7 +403,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise MetazooError("interrupted; rerun the same command to resume the unfinished cells") from None
     finished = [cell_dir(args.out, c) for c in cells if cell_state(cell_dir(args.out, c)) == "done"]
     if args.report and finished:
-        from metazoo.report import write_report
+        from metazoo.apps.report import write_report
 
         text = write_report(finished, Path(args.out) / "report", figures=args.figures, pca=args.figures,
                             iqm=args.iqm)

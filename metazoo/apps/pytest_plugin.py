@@ -8,7 +8,7 @@
 
 Fixtures: ``metazoo_plugin`` (register components or a plugin object for one test),
 ``metazoo_cli`` (run the command line in-process, returning exit code, stdout and stderr),
-``fake_sampler`` (the ``fake`` task family of ``metazoo.testing``).
+``fake_sampler`` (the ``fake`` task family of ``metazoo.apps.testing``).
 
 pytest loads this module (through the ``pytest11`` entry point) in every session of an environment
 where metazoo is installed with pytest, which its ``test`` extra brings (``pip install "metazoo[test]"``);
@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING, Any
 import pytest
 
 if TYPE_CHECKING:
+    from metazoo.apps.testing import FakeTaskSampler
     from metazoo.registry import Registry
-    from metazoo.testing import FakeTaskSampler
 
 _names = itertools.count()
 
@@ -36,14 +36,14 @@ def metazoo_plugin() -> Iterator[Callable[..., Registry]]:
 
     ``metazoo_plugin(obj, name=None, version="0")`` registers a plugin object (a module, or anything
     with ``@hookimpl`` functions); ``metazoo_plugin(methods=[A], task_samplers=[B], ...)`` builds one
-    with ``metazoo.testing.make_plugin``. Returns the registry with the plugin loaded.
+    with ``metazoo.apps.testing.make_plugin``. Returns the registry with the plugin loaded.
 
     The plugin may also be pip-installed (the usual state of its author's environment): plugins
     registered here load before the installed ones, an installed entry point that is the same module
     is skipped, and the names registered here win over the installed ones without a warning.
     """
     from metazoo import plugins
-    from metazoo.testing import make_plugin
+    from metazoo.apps.testing import make_plugin
 
     registered: list[str] = []
 
@@ -78,6 +78,6 @@ def metazoo_cli(capsys: pytest.CaptureFixture[str]) -> Callable[..., tuple[int, 
 @pytest.fixture
 def fake_sampler() -> FakeTaskSampler:
     """The fake task family (a repeated bandit, 8 steps, discrete or continuous actions)."""
-    from metazoo.testing import FakeTaskSampler
+    from metazoo.apps.testing import FakeTaskSampler
 
     return FakeTaskSampler()
