@@ -7,7 +7,8 @@ Cells are mean ± std over seeds of each run's regime mean, with the number of s
 numbers (8 seeds, paper budget: Table 1's moderate / extreme, Table 2's single test number; Meta-World:
 success rates in %, Table 4's one number per ML1 task, Table 3's train / test for ML10) stand last.
 A family with ``oracle`` runs also gets, per regime, each row's gap closed, (method - plain) /
-(oracle - plain) in % against the plain row of the same agent, and its Welch p against plain.
+(oracle - plain) in % against the plain row of the same agent (blank unless the oracle beats plain at
+Welch p < 0.05), and its Welch p against plain.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ def test_gap_cells_read_whole_percent_without_a_negative_zero():
 
 
 def test_every_row_gets_its_gap_and_welch_p_against_plain_of_its_agent():
-    plain, oracle = entry("none", [-16.0, -14.0]), entry("oracle", [-5.0, -5.5])
+    plain, oracle = entry("none", [-15.5, -14.5]), entry("oracle", [-5.0, -5.5])
     method = entry("varibad", [-10.0, -9.5])
     other_agent = entry("varibad", [-1.0, -2.0], agent="ppo")
     mark_gap_closed([plain, oracle, method, other_agent])
@@ -55,6 +55,20 @@ def test_missing_oracle_leaves_the_gap_undefined_but_keeps_p_against_plain():
     assert "gap closed" not in markdown_table([plain, method])
 
 
+def test_an_oracle_within_the_seed_spread_of_plain_leaves_the_gap_undefined():
+    # Pendulum at the cpu preset: the oracle's lead is smaller than the seeds' spread (Welch p 0.68).
+    plain, oracle = entry("none", [-110.0, -140.0, -125.0]), entry("oracle", [-115.0, -130.0, -121.0])
+    method = entry("emerald", [-200.0, -300.0, -250.0])
+    mark_gap_closed([plain, oracle, method])
+    assert oracle.p_plain > 0.05
+    assert math.isnan(method.gap) and math.isnan(oracle.gap) and math.isnan(plain.gap)
+    assert not math.isnan(method.p_plain)
+    assert f"| emerald (SAC) | -250.0 ± 50.0 |  | {method.p_plain:.2g} |" in markdown_table([plain, oracle, method])
+    one_seed = [entry("none", [-15.0]), entry("oracle", [-5.0]), entry("pearl", [-10.0])]
+    mark_gap_closed(one_seed)  # one seed each: no test of the oracle's lead, so no gap
+    assert all(math.isnan(e.gap) for e in one_seed)
+
+
 def test_missing_plain_leaves_both_undefined():
     oracle, method = entry("oracle", [-5.0, -5.5]), entry("cadm", [-12.0, -11.0])
     mark_gap_closed([oracle, method])
@@ -70,11 +84,12 @@ def test_rows_of_another_preset_or_regime_are_not_mixed():
 
 
 def test_markdown_table_shows_gap_and_p_after_each_column_with_an_oracle():
-    plain, oracle, method = entry("none", [-16.0, -14.0]), entry("oracle", [-5.0, -5.0]), entry("pearl", [-10., -10.])
+    plain, oracle = entry("none", [-16.0, -15.0, -14.0]), entry("oracle", [-5.0, -5.0, -5.0])
+    method = entry("pearl", [-10.0, -10.0, -10.0])
     mark_gap_closed([plain, oracle, method])
     table = markdown_table([plain, oracle, method])
     assert "| method | point-goal test | point-goal test gap closed | point-goal test p vs plain |" in table
-    assert "| SAC | -15.0 ± 1.4 | 0% |  |" in table
+    assert "| SAC | -15.0 ± 1.0 | 0% |  |" in table
     assert f"| pearl (SAC) | -10.0 ± 0.0 | 50% | {method.p_plain:.2g} |" in table
     assert "| oracle (SAC) | -5.0 ± 0.0 | 100% |" in table
 

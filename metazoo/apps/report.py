@@ -5,7 +5,8 @@ score (mean return, or success rate), one row per method and agent; in each colu
 agent's group (PPO-based, SAC-based, as in the paper's Table 1) is bold where Welch's t-test against
 every other row of the group gives p < alpha (0.01). Where a column has a plain (``none``) and an
 ``oracle`` row of the same agent, each row also gets its gap closed, (method - plain) / (oracle - plain)
-in %, and its Welch p against plain (the CSV carries both wherever they are defined). Per-test-environment
+in %, and its Welch p against plain (the CSV carries both wherever they are defined; the gap only where the
+oracle beats plain at Welch p < 0.05). Per-test-environment
 tables the same way;
 optional IQM over seeds x environments with percentile-bootstrap intervals (resampling seeds).
 
@@ -215,6 +216,10 @@ def mark_best(entries: Sequence[Entry], alpha: float = 0.01) -> None:
             best.bold = all(p < alpha for p in ps)  # NaN compares False: no bold without a test
 
 
+GAP_ALPHA = 0.05
+"""Welch p below which the oracle's lead over plain counts as a gap to close."""
+
+
 def gap_closed(value: float, plain: float, oracle: float) -> float:
     """``(value - plain) / (oracle - plain)`` in %: 0 is plain PPO / SAC, 100 the oracle.
 
@@ -235,7 +240,10 @@ def mark_gap_closed(entries: Sequence[Entry]) -> None:
     """Set each row's Welch p against the plain row and, where an oracle row exists, its gap closed.
 
     Rows are compared within their column, agent and preset: plain SAC is the baseline of the SAC
-    rows only. Without a plain row both stay NaN; without an oracle row only ``p_plain`` is set.
+    rows only. Without a plain row both stay NaN; without an oracle row only ``p_plain`` is set. The gap
+    is defined only where the oracle beats plain significantly (Welch p < ``GAP_ALPHA``, so at least two
+    seeds each): a gap within the seed spread (Pendulum's at the cpu preset) would turn noise into
+    percentages like -5000%.
     """
     groups: dict[tuple, dict[str, Entry]] = {}
     for e in entries:
@@ -247,7 +255,8 @@ def mark_gap_closed(entries: Sequence[Entry]) -> None:
         for e in group.values():
             if e is not plain:
                 e.p_plain = welch_p(e.values, plain.values)
-            if oracle is not None:
+        if oracle is not None and oracle.p_plain < GAP_ALPHA:
+            for e in group.values():
                 e.gap = gap_closed(e.mean, plain.mean, oracle.mean)
 
 
@@ -314,7 +323,8 @@ def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
         lines.append("| " + " | ".join(cells) + " |")
     seeds = f"{common_n} seed{'s' if common_n != 1 else ''}" if common_n else "n seeds"
     what = "standard error" if spread == "sem" else "std"
-    note = "; gap closed: (method - plain) / (oracle - plain), same agent" if gapped else ""
+    note = ("; gap closed: (method - plain) / (oracle - plain), same agent, blank unless the oracle beats plain "
+            f"at Welch p < {GAP_ALPHA}") if gapped else ""
     return "\n".join(lines) + (f"\n\nMean ± {what} over {seeds}; bold: best of its agent group, Welch p < alpha"
                                f"{note}.\n")
 
