@@ -8,7 +8,8 @@ An experiment is four sections, each validated by the model of the component it 
     family:     {...}   # the task sampler's config_model
 
 Layers, lowest first: the models' defaults; ``families/<family>.yaml``; ``<method>/<family>.yaml``
-(its ``agents.<agent>`` part too), each file's ``presets.<preset>`` part right after it; the user's
+(its ``agents.<agent>`` part too: agent keys, and an ``experiment`` mapping for that agent's budget), each
+file's ``presets.<preset>`` part right after it; the user's
 ``--config`` file; ``--set key=value`` overrides.
 """
 
@@ -180,7 +181,8 @@ def locate_key(section: str, key: str, sources: Sequence[str | Path]) -> str | N
     """``"FILE line N"`` of the last YAML file among ``sources`` that sets ``key`` in ``section``.
 
     The last one wins because later files override earlier ones. A key counts wherever the layering
-    reads it: ``section.key``, ``presets.<p>.section.key`` and, for the agent section, ``agents.<a>.key``.
+    reads it: ``section.key``, ``presets.<p>.section.key``, for the agent section ``agents.<a>.key`` and for
+    the experiment section ``agents.<a>.experiment.key`` too.
     """
     found = None
     for source in sources:
@@ -234,13 +236,26 @@ def layer_of(data: Mapping[str, Any], *, agent: str, preset: str, source: str) -
     base = {k: v for k, v in data.items() if k in SECTIONS}
     agents = data.get("agents") or {}
     if agent in agents:
-        base = deep_merge(base, {"agent": agents[agent]})
+        base = deep_merge(base, agent_layer(agents[agent], f"{source} agents.{agent}"))
     presets = data.get("presets") or {}
     if preset in presets:
         preset_data = presets[preset] or {}
         check_sections(preset_data, f"{source} preset {preset!r}")
         base = deep_merge(base, layer_of(preset_data, agent=agent, preset="", source=source))
     return base
+
+
+def agent_layer(data: Any, source: str) -> dict[str, Any]:
+    """What ``agents.<agent>`` contributes: its keys to the agent section, its ``experiment`` mapping (if
+    any) to the experiment section, so that one agent can have its own budget (PPO needs more transitions
+    than SAC on Pendulum)."""
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: must be a mapping of agent keys to values, not {type(data).__name__}")
+    keys = dict(data)
+    experiment = keys.pop("experiment", None)
+    return {"agent": keys} | ({"experiment": experiment} if experiment is not None else {})
 
 
 def to_yaml(data: Mapping[str, Any]) -> str:

@@ -110,18 +110,26 @@ def resolve(
     config_file: str | Path | None = None,
     overrides: list[str] | tuple[str, ...] = (),
 ) -> Experiment:
-    """Validate an experiment. Explicit arguments beat the config file, which beats the defaults."""
-    user: dict[str, Any] = {}
+    """Validate an experiment. Explicit arguments beat the config file, which beats the defaults.
+
+    The config file nests like a defaults file (``agents.<agent>``, ``presets.<preset>``); its parts for
+    the chosen agent and preset apply, then the ``--set`` overrides.
+    """
+    raw: dict[str, Any] = {}
     if config_file is not None:
-        user = read_yaml(Path(config_file))
-        check_sections(user, str(config_file))
-    user = apply_overrides(user, overrides)
-    chosen = dict(user.get("experiment") or {})
-    for key, value in (("method", method), ("agent", agent), ("family", family), ("preset", preset),
-                       ("seed", seed)):
-        if value is not None:
-            chosen[key] = value
-    head = validate_section("experiment", ExperimentSettings, chosen)
+        raw = read_yaml(Path(config_file))
+        check_sections(raw, str(config_file))
+    explicit = {key: value for key, value in (("method", method), ("agent", agent), ("family", family),
+                                              ("preset", preset), ("seed", seed)) if value is not None}
+
+    def head_of(data: dict[str, Any]) -> tuple[dict[str, Any], ExperimentSettings]:
+        chosen = dict(data.get("experiment") or {}) | explicit
+        return chosen, validate_section("experiment", ExperimentSettings, chosen)  # type: ignore[return-value]
+
+    _, first = head_of(apply_overrides({k: v for k, v in raw.items() if k in SECTIONS}, overrides))
+    user = apply_overrides(layer_of(raw, agent=first.agent, preset=first.preset, source=str(config_file)),
+                           overrides)
+    chosen, head = head_of(user)
     registry = plugins.registry()
     method_cls = registry.get("method", head.method)
     agent_cls = registry.get("agent", head.agent)

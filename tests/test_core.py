@@ -131,6 +131,46 @@ def test_layers_apply_in_order():
     assert cpu.agent.buffer_size == 50_000
 
 
+def test_an_agent_can_have_its_own_budget_in_a_defaults_file(monkeypatch, tmp_path):
+    from metazoo import experiment
+    from metazoo.config import locate_key
+
+    family = tmp_path / "families" / "pendulum.yaml"
+    family.parent.mkdir()
+    family.write_text("presets:\n  cpu:\n    experiment: {total_steps: 30000, eval_every: 10000}\n"
+                      "    agents:\n      ppo:\n        gamma: 0.9\n"
+                      "        experiment: {total_steps: 200000}\n")
+    monkeypatch.setattr(experiment, "config_roots", lambda: [tmp_path])
+    ppo = resolve(method="none", agent="ppo", family="pendulum", preset="cpu")
+    sac = resolve(method="none", agent="sac", family="pendulum", preset="cpu")
+    assert (ppo.settings.total_steps, ppo.settings.eval_every, ppo.agent.gamma) == (200_000, 10_000, 0.9)
+    assert (sac.settings.total_steps, sac.agent.gamma) == (30_000, 0.99)
+    assert locate_key("experiment", "total_steps", [family]).startswith(f"{family} line ")
+    assert resolve(method="none", agent="ppo", family="pendulum", preset="cpu",
+                   overrides=["experiment.total_steps=5000"]).settings.total_steps == 5000
+
+
+def test_a_users_config_file_nests_like_a_defaults_file(tmp_path):
+    user = tmp_path / "mine.yaml"
+    user.write_text("agents:\n  ppo:\n    gamma: 0.95\n    experiment: {total_steps: 1234}\n"
+                    "presets:\n  cpu:\n    agent: {learning_rate: 0.0005}\n")
+    ppo = resolve(method="none", agent="ppo", family="pendulum", config_file=user, overrides=["agent.gamma=0.8"])
+    sac = resolve(method="none", agent="sac", family="pendulum", config_file=user)
+    assert (ppo.settings.total_steps, ppo.agent.gamma, ppo.agent.learning_rate) == (1234, 0.8, 0.0005)
+    assert (sac.settings.total_steps, sac.agent.gamma, sac.agent.learning_rate) == (30_000, 0.99, 0.0005)
+    paper = resolve(method="none", agent="sac", family="pendulum", preset="paper", config_file=user)
+    assert paper.agent.learning_rate == 0.0003
+    user.write_text("agents: {ppo: 3}\n")
+    with pytest.raises(ConfigError, match=r"mine.yaml agents.ppo: must be a mapping"):
+        resolve(method="none", agent="ppo", family="pendulum", config_file=user)
+
+
+def test_the_shipped_pendulum_preset_gives_ppo_the_budget_it_learns_in():
+    ppo = resolve(method="none", agent="ppo", family="pendulum", preset="cpu")
+    sac = resolve(method="none", agent="sac", family="pendulum", preset="cpu")
+    assert ppo.settings.total_steps > sac.settings.total_steps == 30_000
+
+
 def test_a_methods_defaults_file_applies_to_every_family_below_its_family_file(monkeypatch, tmp_path):
     from metazoo import experiment
 

@@ -9,4 +9,13 @@ presets:
   cpu:
     agents:
       sac: {buffer_size: 50000}
+      # PPO does not learn Pendulum in 30k transitions (train return -1046 to -1113, 3 seeds). RL Zoo3's
+      # tuned Pendulum-v1 settings (gamma 0.9, learning rate 1e-3, 1024 steps per env) reach -148 / -134 on
+      # the training tasks at 100k / 200k; SB3's defaults above need 300k for -142 (benchmarks/measurements/
+      # ppo-budget-pendulum.md).
+      ppo:
+        gamma: 0.9
+        learning_rate: 0.001
+        n_steps: 1024
+        experiment: {total_steps: 200000, eval_every: 50000, checkpoint_every: 25000}
     experiment: {total_steps: 30000, eval_every: 10000, checkpoint_every: 5000, eval_episodes: 10}
