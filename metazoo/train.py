@@ -368,7 +368,7 @@ class Trainer:
             raise
 
     def _run(self) -> dict[str, Any]:
-        started = time.monotonic()
+        started = Stopwatch()
         if not self._restore():
             self.pretrain()
             self.agent = self._build_agent()
@@ -380,14 +380,16 @@ class Trainer:
         self.progress.finish("policy")
         if self.checkpointed_steps != self.agent.num_timesteps:
             self.checkpoint()
-        results = self.results(self.evaluate(), time.monotonic() - started)
+        results = self.results(self.evaluate(), started)
         with guard_disk(self.run_dir.results_path, "writing the results", "the final checkpoint is kept; "
                         "`metazoo evaluate RUN_DIR` evaluates it again"):
             write_json(self.run_dir.results_path, results)
         self.progress.message(f"[done] {self.run_dir.path}: {summary_line(results)}")
         return results
 
-    def results(self, regimes: dict[str, Any], wall_time: float) -> dict[str, Any]:
+    def results(self, regimes: dict[str, Any], clock: Stopwatch) -> dict[str, Any]:
+        """The run's ``results.json``. Times are this process's (a resumed run counts from its resume);
+        ``cpu_time_s`` is the process's CPU time, which other jobs on the machine do not inflate."""
         s = self.exp.settings
         policy_steps = self.agent.num_timesteps
         return {
@@ -401,8 +403,22 @@ class Trainer:
             "eval_episodes": s.eval_episodes,
             "method_summary": self.method.summary(),
             "regimes": regimes,
-            "wall_time_s": round(wall_time, 1),
+            "wall_time_s": round(clock.wall(), 1),
+            "cpu_time_s": round(clock.cpu(), 1),
         }
+
+
+class Stopwatch:
+    """Wall-clock and CPU seconds (this process, every thread) since it was made."""
+
+    def __init__(self) -> None:
+        self._wall, self._cpu = time.monotonic(), time.process_time()
+
+    def wall(self) -> float:
+        return time.monotonic() - self._wall
+
+    def cpu(self) -> float:
+        return time.process_time() - self._cpu
 
 
 def check_budget(exp: Experiment) -> None:
@@ -441,8 +457,8 @@ def reevaluate(path: str | Path, episodes: int | None = None, progress: Progress
     try:
         if not trainer.load_latest():
             raise RunDirError(f"{path} has no checkpoint to evaluate; train it first")
-        started = time.monotonic()
-        results = trainer.results(trainer.evaluate(episodes), time.monotonic() - started)
+        started = Stopwatch()
+        results = trainer.results(trainer.evaluate(episodes), started)
         write_json(trainer.run_dir.path / "evaluation.json", results)
     finally:
         trainer.run_dir.unlock()

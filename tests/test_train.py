@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -64,6 +65,9 @@ def test_offline_transitions_count_against_the_total_budget(tmp_path):
     results = Trainer.start(exp, tmp_path / "run").run()
     steps = results["env_steps"]
     assert steps["offline"] == 200 and steps["policy"] >= 400 and steps["total"] == steps["offline"] + steps["policy"]
+    # Both clocks are recorded; CPU time counts this process's threads, so it is not the wall time.
+    assert results["wall_time_s"] > 0 and results["cpu_time_s"] > 0
+    assert results["cpu_time_s"] <= results["wall_time_s"] * (os.cpu_count() or 1) + 0.5
 
 
 def test_classic_task_sets_follow_the_paper():
