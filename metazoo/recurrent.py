@@ -330,6 +330,8 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         self.layout = layout
         self.sequence = SequenceLayout.of(layout)
         self.slot = ACTOR_SLOT
+        # The last current-step unroll: (parameter versions, its sequence, the GRU outputs), see ``_unroll``.
+        self._kept: tuple[tuple[int, ...], torch.Tensor, torch.Tensor] | None = None
 
     @abstractmethod
     def inputs(self, state: torch.Tensor, prev: torch.Tensor) -> torch.Tensor:
@@ -357,13 +359,32 @@ class RecurrentFeatures(BaseFeaturesExtractor):
 
     def forward_sequence(self, seq: torch.Tensor) -> torch.Tensor:
         p = self.sequence.split(seq)
-        out, _ = self.gru(self.inputs(p.state, p.prev), p.hidden[:, self.slot][None].contiguous())
-        hidden = out[p.loss]
+        hidden = self._unroll(seq, p)[p.loss]
         if not p.next_step:
             return self.readout(hidden, p.state[p.loss])
         row = p.row[p.loss]
         next_state = row[:, -self.layout.window.obs_dim:]
         return self.readout(self.cell(self.inputs(next_state, row), hidden), next_state)
+
+
+    def _unroll(self, seq: torch.Tensor, p: SequenceParts) -> torch.Tensor:
+        """The GRU outputs over the sequence's steps, from its stored state at step 0.
+
+        A batch's current-step and next-step sequences differ only in their ``next`` flag, so they unroll
+        to the same outputs. SAC asks for the actor's current-step features (with gradients) and then,
+        before the actor's weights change, for its next-step features without gradients: that second
+        request reuses the first unroll, exactly (same weights, checked by their version counters, and
+        the same inputs). Every other request unrolls.
+        """
+        versions = tuple(param._version for param in self.parameters())
+        kept, self._kept = self._kept, None
+        if (kept is not None and p.next_step and not torch.is_grad_enabled() and kept[0] == versions
+                and kept[1].shape == seq.shape and torch.equal(kept[1][..., :-1], seq[..., :-1])):
+            return kept[2]
+        out, _ = self.gru(self.inputs(p.state, p.prev), p.hidden[:, self.slot][None].contiguous())
+        if not p.next_step:
+            self._kept = (versions, seq.detach(), out.detach())
+        return out
 
 
 class _Carrier:

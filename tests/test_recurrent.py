@@ -122,6 +122,37 @@ def test_sampled_chunks_give_the_features_seen_while_acting(method_cls, config):
     assert np.allclose(batch.rewards[:, 0].numpy(), expected)
 
 
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_next_step_features_reuse_the_current_step_unroll_only_while_it_is_exact(method_cls, config):
+    torch.manual_seed(3)
+    agent = _sac(method_cls(config, spec=fake_spec()), 40)
+    batch = agent.model.replay_buffer.sample(16)
+    extractor = agent.model.policy.actor.features_extractor
+
+    def fresh_next() -> torch.Tensor:
+        extractor._kept = None
+        with torch.no_grad():
+            return extractor(batch.next_observations)
+
+    extractor(batch.observations)  # SAC's actor loss features, with gradients
+    with torch.no_grad():
+        reused = extractor(batch.next_observations)  # the target's, before the actor's weights change
+    assert torch.equal(reused, fresh_next())
+    assert extractor._kept is None  # kept for one next-step request only
+
+    extractor(batch.observations)
+    with torch.no_grad():
+        for param in extractor.gru.parameters():
+            param.add_(0.05)  # an optimiser step: the kept unroll is stale
+        after_step = extractor(batch.next_observations)
+    assert torch.equal(after_step, fresh_next()) and not torch.equal(after_step, reused)
+
+    extractor(batch.observations)
+    with_grad = extractor(batch.next_observations)  # a request that needs gradients always unrolls
+    with_grad.sum().backward()
+    assert extractor.gru.weight_hh_l0.grad is not None and extractor.gru.weight_hh_l0.grad.abs().sum() > 0
+
+
 def _synthetic_buffer(trials: list[int], size: int, chunk: int, burn_in: int) -> tuple[SequenceReplayBuffer,
                                                                                         np.ndarray]:
     """A one-env buffer fed trials of the given lengths; the state's first entry is the trial's number."""
