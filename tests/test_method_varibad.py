@@ -180,7 +180,7 @@ def test_vae_update_mid_trial_reencodes_the_open_trials_with_the_new_weights(pen
 
 def test_cpu_preset_gives_the_vae_hundreds_of_updates():
     for method in ("varibad", "vi-hn"):
-        for family in ("pendulum", "cartpole"):
+        for family in ("pendulum", "cartpole", "halfcheetah-volume", "halfcheetah-direction"):
             exp = resolve(method=method, agent="sac", family=family, preset="cpu")
             updates = exp.settings.total_steps // exp.method.update_every * exp.method.updates
             assert 500 <= updates <= 2000, (method, family, updates)
