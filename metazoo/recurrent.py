@@ -47,7 +47,7 @@ from torch import nn
 
 from metazoo.history import transition_rows
 from metazoo.interfaces import EnvSpec
-from metazoo.sequences import WindowLayout, WindowObservation, WindowSACPolicy
+from metazoo.sequences import WindowLayout, WindowObservation, WindowSACPolicy, parameter_versions
 
 #: Slot of the actor's hidden state; critics (and SAC's critic target) use ``CRITIC_SLOT``.
 ACTOR_SLOT, CRITIC_SLOT = 0, 1
@@ -341,6 +341,11 @@ class RecurrentFeatures(BaseFeaturesExtractor):
     def readout(self, hidden: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Features (N, features_dim) from the hidden state after a step and the step's observation."""
 
+    def forget(self, *_: Any) -> None:
+        """Drop the kept unroll (the weights changed); any arguments are ignored, so that it serves as an
+        optimiser's step hook."""
+        self._kept = None
+
     def cell(self, x: torch.Tensor, hidden: torch.Tensor) -> torch.Tensor:
         """One GRU step with the weights of ``self.gru`` (the same numbers as the unrolled GRU)."""
         g = self.gru
@@ -373,10 +378,11 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         A batch's current-step and next-step sequences differ only in their ``next`` flag, so they unroll
         to the same outputs. SAC asks for the actor's current-step features (with gradients) and then,
         before the actor's weights change, for its next-step features without gradients: that second
-        request reuses the first unroll, exactly (same weights, checked by their version counters, and
-        the same inputs). Every other request unrolls.
+        request reuses the first unroll, exactly (the same inputs, and the same weights: their version
+        counters, and ``forget`` after every step of the actor's optimiser, which ``CarrySACPolicy`` hooks,
+        because fused Adam leaves the counters alone). Every other request unrolls.
         """
-        versions = tuple(param._version for param in self.parameters())
+        versions = parameter_versions(self)
         kept, self._kept = self._kept, None
         if (kept is not None and p.next_step and not torch.is_grad_enabled() and kept[0] == versions
                 and kept[1].shape == seq.shape and torch.equal(kept[1][..., :-1], seq[..., :-1])):
@@ -439,6 +445,10 @@ class CarrySACPolicy(_Carrier):
         critic = super().make_critic(features_extractor)  # type: ignore[misc]
         critic.features_extractor.slot = CRITIC_SLOT
         return critic
+
+    def _build(self, lr_schedule: Any) -> None:
+        super()._build(lr_schedule)  # type: ignore[misc]
+        self.actor.optimizer.register_step_post_hook(self.actor.features_extractor.forget)
 
     def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
         return self.actor.features_extractor, self.critic.features_extractor

@@ -30,6 +30,15 @@ from metazoo.history import transition_rows
 from metazoo.interfaces import EnvSpec
 
 
+def parameter_versions(module: torch.nn.Module) -> tuple[int, ...]:
+    """The version counters of ``module``'s parameters, for results kept while the weights stay the same.
+
+    In-place changes (a default Adam step, ``load_state_dict``, ``add_``) bump them; fused Adam does not, so
+    a cache keyed on them must also be dropped by a step hook on the optimiser that trains ``module``.
+    """
+    return tuple(param._version for param in module.parameters())
+
+
 @dataclass(frozen=True)
 class WindowLayout:
     """Where the state, the window and the mask sit in a windowed observation."""

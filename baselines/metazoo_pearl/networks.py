@@ -23,7 +23,7 @@ from stable_baselines3.sac.policies import Actor
 from torch import nn
 from torch.nn import functional as F
 
-from metazoo.sequences import SharedRows, WindowLayout, WindowSACPolicy, shared_rows
+from metazoo.sequences import SharedRows, WindowLayout, WindowSACPolicy, parameter_versions, shared_rows
 
 _LOW32 = 0xFFFFFFFF
 
@@ -112,7 +112,7 @@ class PosteriorEncoder(nn.Module):
         weights, and of ``source`` if it is a tensor), which fused Adam does not bump: whoever steps an optimiser
         over the encoder calls ``forget`` after each step (the policies hook it to their optimisers).
         """
-        versions = (tuple(p._version for p in self.parameters()), getattr(source, "_version", 0))
+        versions = (parameter_versions(self), getattr(source, "_version", 0))
         kept = self._kept
         if kept is not None and kept[0] is source and kept[1] == versions and (not graph or kept[2]):
             if graph:
