@@ -106,10 +106,11 @@ def table(paths: list[str], families: str, regimes: str) -> str:
         lines += ["", f"### {family}", ""]
         lines.append("| method | " + " | ".join(heads) + " | seeds | paper |")
         lines.append("|---" * (len(heads) + 3) + "|")
+        present = {key[3] for key in entries if key[0] == family}
         for agent in ("ppo", "sac"):
-            for method in ORDER:
+            for method in [m for base in ORDER for m in [base, *sorted(v for v in present if v.startswith(f"{base} ["))]]:
                 cells = [entries.get((family, r, agent, method)) for r in columns]
-                paper = PAPER.get((agent, method), {}).get(family)
+                paper = PAPER.get((agent, method.split(" [")[0]), {}).get(family)  # a variant beside its method's
                 if all(c is None for c in cells):
                     continue
                 name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"

@@ -47,6 +47,9 @@ class Experiment:
     agent: ComponentConfig
     family: ComponentConfig
     sources: list[str]
+    overrides: tuple[str, ...] = ()
+    """The ``--set`` overrides as given, in order: with ``config_file``, what makes a run a variant of its preset."""
+    config_file: str | None = None
 
     @property
     def action_kind(self) -> ActionKind:
@@ -153,6 +156,8 @@ def resolve(
         agent=validate_section("agent", agent_cls.config_model, data.get("agent"), files),  # type: ignore[arg-type]
         family=validate_section("family", family_cls.config_model, data.get("family"), files),  # type: ignore[arg-type]
         sources=files,
+        overrides=tuple(overrides),
+        config_file=str(config_file) if config_file else None,
     )
 
 

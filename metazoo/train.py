@@ -71,6 +71,8 @@ def provenance(exp: Experiment, sets: TaskSets) -> dict[str, Any]:
         "plugins": {name: info.version for name, info in plugin_infos().items() if info.error is None},
         "task_sets": task_set_hashes(sets),
         "config_sources": exp.sources,
+        "config_file": exp.config_file,
+        "overrides": list(exp.overrides),
     }
 
 

@@ -62,6 +62,8 @@ def test_train_writes_a_complete_run_dir_and_evaluate_reads_it(cli, tmp_path):
     prov = json.loads((run / "provenance.json").read_text())
     assert prov["components"]["method"]["plugin"] == "emerald" and "torch" in prov["versions"]
     assert set(prov["task_sets"]) == {"train", "moderate", "extreme"}
+    assert prov["overrides"][:3] == ["method.offline_steps=300", "method.epochs=1", "agent.n_steps=64"]
+    assert prov["config_file"] is None  # with the overrides, what `metazoo report` names the run's variant by
     assert (run / "config.yaml").is_file() and (run / "checkpoints" / "LATEST").is_file()
     metrics = (run / "metrics.jsonl").read_text()
     again = cli("evaluate", str(run), "--episodes", "1", "--quiet")

@@ -184,3 +184,35 @@ def test_latent_pca_of_a_trained_emerald_run(tmp_path):
         "experiment.total_steps=200", "experiment.eval_episodes=1", "agent.n_steps=32"])
     Trainer.start(plain, tmp_path / "plain", Progress(enabled=False)).run()
     assert latent_pca(tmp_path / "plain", tmp_path / "none.png") is None  # no ARM, no latent space
+
+
+def _with_provenance(path: Path, provenance: dict) -> Path:
+    (path / "provenance.json").write_text(json.dumps(provenance))
+    return path
+
+
+def test_runs_that_differ_in_their_overrides_are_separate_rows_never_pooled_seeds(tmp_path):
+    ablated = "method.task_aware=false"
+    for seed in (0, 1):
+        _with_provenance(_write_run(tmp_path / "main", "ppo", "emerald", seed),
+                         {"overrides": ["experiment.eval_every=500"], "config_file": None})
+    for seed in (2, 3):  # an ablation in the same folder, one recorded before provenance had "overrides"
+        path = _write_run(tmp_path / "ablation", "ppo", "emerald", seed)
+        command = f"metazoo train --method emerald --set {ablated} --quiet" if seed == 2 else ""
+        _with_provenance(path, {"command": command} if command else {"overrides": [ablated], "config_file": None})
+    runs = load_runs([tmp_path])
+    assert sorted({r.variant for r in runs}) == ["", ablated]  # bookkeeping overrides make no variant
+    rows = {e.method: e for e in collect(runs) if e.regime == "moderate"}
+    assert rows["emerald"].seeds == [0, 1]
+    assert rows[f"emerald [{ablated}]"].seeds == [2, 3]
+    assert f"emerald [{ablated}] (PPO)" in markdown_table(list(rows.values()))
+
+
+def test_a_variant_names_its_config_file_and_sorts_its_overrides(tmp_path):
+    from metazoo.apps.report import run_variant
+
+    legacy = "metazoo train --config /x/ablate.yaml --set=method.beta=1 --set agent.gamma=0.9 --quiet"
+    assert run_variant({"command": legacy}) == "--config ablate.yaml agent.gamma=0.9 method.beta=1"
+    assert run_variant({"overrides": ["method.beta=1"], "config_file": "/x/ablate.yaml"}) == \
+        "--config ablate.yaml method.beta=1"
+    assert run_variant({}) == ""

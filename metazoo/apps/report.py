@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import shlex
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ import numpy as np
 from pydantic import BaseModel, Field, ValidationError
 
 from metazoo.errors import ConfigError
-from metazoo.rundir import RESULTS, RunDir, read_json
+from metazoo.rundir import PROVENANCE, RESULTS, RunDir, read_json
 
 PLAIN_METHOD = "none"
 #: The reference row whose distance to plain is the gap a method can close (``metazoo_oracle``).
@@ -42,16 +43,22 @@ TRAIN = "train"
 # --- runs ---------------------------------------------------------------------------------------
 @dataclass
 class Run:
-    """A finished run: its folder and its ``results.json``."""
+    """A finished run: its folder, its ``results.json`` and its variant (``run_variant``)."""
 
     path: Path
     results: dict[str, Any]
+    variant: str = ""
 
     @property
     def row(self) -> tuple[str, str, str]:
-        """(agent, method, preset): the row of the tables this run is a seed of."""
+        """(agent, method, preset): the row of the tables this run is a seed of.
+
+        A variant is a row of its own, ``emerald [method.task_aware=false]``: runs that differ in their
+        settings are never pooled as seeds of one row.
+        """
         r = self.results
-        return r["agent"], r["method"], r["preset"]
+        method = f"{r['method']} [{self.variant}]" if self.variant else r["method"]
+        return r["agent"], method, r["preset"]
 
     @property
     def family(self) -> str:
@@ -60,6 +67,36 @@ class Run:
     @property
     def metric(self) -> str:
         return self.results.get("metric", "return")
+
+
+BOOKKEEPING = frozenset({"experiment.eval_every", "experiment.checkpoint_every", "experiment.torch_threads"})
+"""Overrides that change when a run evaluates or saves, not what it learns: they make no variant."""
+
+
+def run_variant(provenance: dict[str, Any]) -> str:
+    """What sets a run apart from its preset: its ``--config`` file's name and its ``--set`` overrides.
+
+    Read from the provenance's ``config_file`` and ``overrides``; runs recorded before those keys existed
+    give them through the ``--config`` and ``--set`` arguments of their ``command``. The overrides are
+    sorted, without the ``BOOKKEEPING`` ones.
+    """
+    if "overrides" in provenance:
+        config, sets = provenance.get("config_file"), list(provenance["overrides"])
+    else:
+        given = _flag_values(shlex.split(provenance.get("command", "")))
+        config, sets = (given.get("--config") or [None])[-1], given.get("--set", [])
+    kept = sorted(item for item in sets if item.partition("=")[0].strip() not in BOOKKEEPING)
+    return " ".join(([f"--config {Path(config).name}"] if config else []) + kept)
+
+
+def _flag_values(args: Sequence[str]) -> dict[str, list[str]]:
+    """The values of each ``--flag VALUE`` / ``--flag=VALUE`` in a command line, in order."""
+    values: dict[str, list[str]] = {}
+    for i, arg in enumerate(args):
+        name, eq, value = arg.partition("=")
+        if name.startswith("--") and (eq or i + 1 < len(args)):
+            values.setdefault(name, []).append(value if eq else args[i + 1])
+    return values
 
 
 def find_runs(paths: Iterable[str | Path]) -> list[Path]:
@@ -114,7 +151,8 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
             where = ".".join(map(str, first["loc"])) or "the top level"
             raise ConfigError(f"{p / RESULTS} is not a metazoo results file ({where}: {first['msg']}); leave that "
                               "run out, or move the file away") from None
-        runs.append(Run(p, data))
+        provenance = read_json(p / PROVENANCE) if (p / PROVENANCE).is_file() else {}
+        runs.append(Run(p, data, run_variant(provenance)))
     return runs
 
 
