@@ -86,3 +86,18 @@ def test_task_values_are_the_numeric_parameters_by_task_id():
     assert values["target"].tolist() == [t.values["target"] for t in data.tasks]
     data.tasks = ()
     assert task_values(data) == {}
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_context_noise_is_what_the_context_alone_moves_x_by():
+    from metazoo_emerald.diagnose import diagnose_arm, fit_arm, fresh_data
+
+    settings = ["method.offline_steps=300", "method.epochs=1", "method.history_length=10", "method.batch_size=64",
+                "method.offline_tasks=3"]
+    noise = {}
+    for aware in (True, False):
+        fit = fit_arm(family="pendulum", preset="cpu", seed=0, overrides=[*settings, f"method.task_aware={aware}"])
+        data = fresh_data(fit.sampler, fit.sampler.task_sets()["train"], fit.spec, tasks=3, steps=300, seed=1)
+        noise[aware] = diagnose_arm(fit.method.arm, data, min_history=5, samples=100)["x_context_noise"]
+    assert noise[False] == 0.0  # z = 0: another window of the task leaves x as it is
+    assert 0.0 < noise[True] < 1.0

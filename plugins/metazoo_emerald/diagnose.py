@@ -12,6 +12,9 @@ trailing window as at policy time (Algorithm 3):
 - ``R2(s | x)``: the share of each state coordinate a linear read-out of x recovers (1: nothing lost);
 - ``x spread``: the mean squared distance between the x of two random samples (the regulariser's
   exp(-C_d d^2) reads this d^2; a spread far below the state's says x has collapsed);
+- ``x context noise``: how much of that spread a change of context alone makes, the mean squared
+  distance between the x of one sample under its own window and under a window from another time of
+  the same task, over the x spread. The policy sees this as noise in its observation (0 with z = 0);
 - ``z task SNR``: the spread of the per-task means of z over the mean within-task spread of z
   (histories of at least ``--min-history`` steps). Above 1, z says more about the task than about where
   in the episode it was computed;
@@ -166,6 +169,17 @@ def context_batches(data: TransitionDataset, index: np.ndarray, length: int, min
 
 
 @torch.no_grad()
+def context_noise(arm: EmeraldARM, data: TransitionDataset, index: np.ndarray, *, length: int, min_history: int,
+                  rng: np.random.Generator) -> float:
+    """Mean squared distance between x = psi(s, z) under a sample's own window and under a window from
+    another time of the same task: what the context alone moves the policy's observation by."""
+    batches = context_batches(data, index, length, min_history, rng)
+    own, other = (arm.represent(b["obs"], b["window"], b["mask"]) for b in
+                  (batches["own"], batches["same task, other time"]))
+    return float(((own - other) ** 2).sum(-1).mean())
+
+
+@torch.no_grad()
 def shortcut_losses(arm: EmeraldARM, data: TransitionDataset, index: np.ndarray, *, length: int,
                     min_history: int, rng: np.random.Generator) -> dict[str, dict[str, float]]:
     """Transition, reward and model (their weighted sum) losses of ``arm`` under each context."""
@@ -193,10 +207,12 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
     z = arm.task_embedding(all_rows["window"][late], all_rows["mask"][late]).numpy()
     index = rng.choice(late, size=min(samples, len(late)), replace=False)
     aware = arm.config.task_aware
+    spread = pair_spread(x, rng)
     return {
         "latent": arm.output_dim,
         "r2": state_r2(x, data.obs).tolist(),
-        "x_spread": pair_spread(x, rng),
+        "x_spread": spread,
+        "x_context_noise": context_noise(arm, data, index, length=length, min_history=min_history, rng=rng) / spread,
         "snr": task_snr(z, data.task[late]) if aware else float("nan"),
         "probe": task_probe(z, data.task[late], task_values(data)) if aware else {},
         "signal": linear_task_signal(data),
@@ -292,6 +308,8 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"run {report['run']} (latent {report['latent']})",
              "  R2(s | x) per state coordinate: " + " ".join(f"{v:.3f}" for v in report["r2"]),
              f"  x spread (mean squared pair distance): {report['x_spread']:.3g}",
+             f"  x context noise (share of the spread a same-task context change makes): "
+             f"{report['x_context_noise']:.2g}",
              f"  z task SNR: {report['snr']:.3f}",
              "  shortcut test (transition / reward loss by context):"]
     lines += [f"    {name:<22} {v['transition']:.4g} / {v['reward']:.4g}" for name, v in report["losses"].items()]
