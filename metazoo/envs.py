@@ -193,10 +193,12 @@ class ARMObservation(HistoryVecEnv):
     [s_t, c_t]); all envs are encoded in one batched call per step.
     """
 
-    def __init__(self, venv: VecEnv, arm: ARM, spec: EnvSpec, *, length: int, reset_on: str = "trial") -> None:
+    def __init__(self, venv: VecEnv, arm: ARM, spec: EnvSpec, *, length: int, reset_on: str = "trial",
+                 standardise: tuple[torch.Tensor, torch.Tensor] | None = None) -> None:
         space = gym.spaces.Box(-np.inf, np.inf, shape=(arm.output_dim,), dtype=np.float32)
         super().__init__(venv, spec, length=length, reset_on=reset_on, observation_space=space)
         self.arm = arm
+        self.standardise = standardise  # (mean, std) of the ARM's output: the policy sees (out - mean) / std
         # Live views of the history's windows: every step reads them in place, without a copy.
         self._window = torch.from_numpy(self.history.rows)
         self._mask = torch.from_numpy(self.history.mask)
@@ -204,4 +206,7 @@ class ARMObservation(HistoryVecEnv):
     @torch.no_grad()
     def observe(self, obs: np.ndarray) -> np.ndarray:
         s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        return self.arm.represent(s, self._window, self._mask).numpy()
+        out = self.arm.represent(s, self._window, self._mask)
+        if self.standardise is not None:
+            out = (out - self.standardise[0]) / self.standardise[1]
+        return out.numpy()

@@ -19,6 +19,7 @@ from metazoo_emerald.method import Emerald
 from metazoo_emerald.networks import EmeraldARM, LSTMEncoder, LSTMEncoderConfig
 
 from metazoo.datasets import TransitionDataset
+from metazoo.errors import MetazooError
 from metazoo.interfaces import EnvSpec, Task
 
 SPEC = EnvSpec(obs_dim=2, action_dim=1, action_kind="continuous", horizon=20)
@@ -196,3 +197,36 @@ def test_mean_readout_averages_the_hidden_states_of_the_valid_rows_only():
         assert torch.allclose(last(window, mask)[0], encoder.head(out[0, 2]), atol=1e-6)
     arm = EmeraldARM(EmeraldConfig(phi_readout="mean"), spec=SPEC)
     assert arm.phi.config.readout == "mean"
+
+
+def test_standardised_policy_input_is_x_shifted_and_scaled_by_its_offline_statistics(trained, data):
+    method = trained["task"][0]
+    mean, std = method.x_stats
+    everything = data.batch(np.arange(data.size), H)
+    with torch.no_grad():
+        x = method.arm.represent(everything["obs"], everything["window"], everything["mask"])
+    assert torch.allclose(mean, x.mean(0), atol=1e-5) and torch.allclose(std, x.std(0), atol=1e-5)
+    fresh = make(policy_input="standardised")
+    fresh.load_state_dict(method.state_dict())  # the statistics travel with the checkpoint
+    assert all(torch.equal(a, b) for a, b in zip(fresh.x_stats, method.x_stats, strict=True))
+    older = {k: v for k, v in method.state_dict().items() if k != "x_stats"}
+    fresh.load_state_dict(older)
+    with pytest.raises(MetazooError, match="policy_input=raw"):
+        fresh.wrap_env(None, training=True)
+
+
+def test_arm_observation_standardises_what_the_policy_sees():
+    from metazoo.apps.testing import fake_dataset, fake_spec, fake_vec_env
+    from metazoo.envs import ARMObservation
+
+    spec = fake_spec()
+    method = Emerald(EmeraldConfig(history_length=H, epochs=1, batch_size=16, context_groups=2), spec=spec, seed=0)
+    method.fit(fake_dataset(steps=64))
+    mean, std = method.x_stats
+    raw, scaled = (ARMObservation(fake_vec_env(seed=3), method.arm, spec, length=H, standardise=stats)
+                   for stats in (None, (mean, std)))
+    first = [env.reset() for env in (raw, scaled)]
+    np.testing.assert_allclose(first[1], (first[0] - mean.numpy()) / std.numpy(), rtol=1e-5, atol=1e-6)
+    action = np.zeros((2, spec.action_dim), dtype=np.float32)
+    after = [env.step(action)[0] for env in (raw, scaled)]
+    np.testing.assert_allclose(after[1], (after[0] - mean.numpy()) / std.numpy(), rtol=1e-5, atol=1e-6)

@@ -59,5 +59,9 @@ class EmeraldConfig(ComponentConfig):
         "stops them, so the transition loss cannot be met by shrinking x (as in self-predictive methods).")
     mix_tasks: bool = Field(True, description="Batches (or task groups) come in shuffled task order (True) or "
                             "walk tasks one after another (False, the released code).")
+    policy_input: Literal["raw", "standardised"] = Field(
+        "raw", description="What the policy sees of x: 'raw' x = psi(s, z) (paper); 'standardised' x shifted and "
+        "scaled per coordinate by its mean and std over the offline data (fixed after the ARM fit; an invertible "
+        "affine map, so the same information), for policies whose first layer saturates on x's offsets.")
     episodes_per_trial: int = Field(1, gt=0, description="Episodes per task trial; phi's history resets "
                                     "at every trial (Algorithm 2 resets per episode).")

@@ -11,6 +11,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.datasets import TransitionDataset, collect_random
 from metazoo.envs import ARMObservation
+from metazoo.errors import MetazooError
 from metazoo.fitting import Fit
 from metazoo.interfaces import EnvSpec, Method, PretrainContext
 from metazoo_emerald.config import EmeraldConfig
@@ -31,6 +32,7 @@ class Emerald(Method):
                                           weight_decay=config.weight_decay)
         self.pretrained = False
         self.updates = 0
+        self.x_stats: tuple[torch.Tensor, torch.Tensor] | None = None  # x's (mean, std) on the offline data
 
     def pretrain(self, ctx: PretrainContext) -> int:
         if self.pretrained:
@@ -58,7 +60,19 @@ class Emerald(Method):
                                            context=c.context, groups=c.context_groups)),
                           progress=ctx.progress if ctx else None, log=ctx.log if ctx else None)
         self.arm.eval().requires_grad_(False)  # frozen for policy learning
+        self.x_stats = self._x_stats(data)
         return history
+
+    @torch.no_grad()
+    def _x_stats(self, data: TransitionDataset, chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-coordinate mean and std of x over ``data``, each sample under its own trailing window (as
+        the policy sees it)."""
+        xs = []
+        for start in range(0, data.size, chunk):
+            b = data.batch(np.arange(start, min(start + chunk, data.size)), self.config.history_length)
+            xs.append(self.arm.represent(b["obs"], b["window"], b["mask"]))
+        x = torch.cat(xs)
+        return x.mean(0), x.std(0).clamp(min=1e-6)
 
     def _counted(self, batches: Iterator[dict[str, torch.Tensor]]) -> Iterator[dict[str, torch.Tensor]]:
         """``batches``, counting each one handed to the fitting loop as an ARM update."""
@@ -71,16 +85,22 @@ class Emerald(Method):
         return {"arm_updates": self.updates}
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="trial")
+        standardise = self.x_stats if self.config.policy_input == "standardised" else None
+        if standardise is None and self.config.policy_input == "standardised":
+            raise MetazooError("method.policy_input=standardised needs x's statistics from the ARM fit, which this "
+                               "checkpoint predates; use method.policy_input=raw or train a new run")
+        return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="trial",
+                              standardise=standardise)
 
     def state_dict(self) -> dict[str, Any]:
         return {"arm": self.arm.state_dict(), "optimizer": self.optimizer.state_dict(),
-                "pretrained": self.pretrained, "updates": self.updates}
+                "pretrained": self.pretrained, "updates": self.updates, "x_stats": self.x_stats}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.arm.load_state_dict(state["arm"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.pretrained = bool(state["pretrained"])
         self.updates = int(state.get("updates", 0))  # checkpoints written before the count have none
+        self.x_stats = state.get("x_stats")  # nor before x's statistics
         if self.pretrained:
             self.arm.eval().requires_grad_(False)
