@@ -15,7 +15,7 @@ from typing import NoReturn
 from metazoo import plugins
 from metazoo.config import SECTIONS, to_yaml
 from metazoo.errors import MetazooError
-from metazoo.experiment import Experiment, resolve
+from metazoo.experiment import Experiment, add_experiment_arguments, resolve
 from metazoo.progress import Progress
 
 
@@ -35,17 +35,6 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
     return value
-
-
-def _experiment_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--method", help="method plugin (default: emerald)")
-    parser.add_argument("--agent", help="agent plugin: ppo or sac (default: sac)")
-    parser.add_argument("--family", help="task family (default: pendulum)")
-    parser.add_argument("--preset", help="budget preset: cpu (minutes) or paper (default: cpu)")
-    parser.add_argument("--seed", type=int, help="seed (default: 0)")
-    parser.add_argument("--config", help="YAML file of experiment/method/agent/family sections")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override one setting, e.g. --set agent.learning_rate=1e-4 (repeatable)")
 
 
 def _resolve(args: argparse.Namespace) -> Experiment:
@@ -162,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train a method on a task family and evaluate it on unseen tasks")
-    _experiment_args(train)
+    add_experiment_arguments(train)
     train.add_argument("--run-dir", help="where the run is written (default: runs/<method>-<agent>-...)")
     train.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its latest checkpoint")
     train.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -180,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     config = sub.add_parser("config", help="inspect configurations")
     config_sub = config.add_subparsers(dest="config_command", required=True)
     show = config_sub.add_parser("show", help="print the resolved config of an experiment")
-    _experiment_args(show)
+    add_experiment_arguments(show)
     show.add_argument("--fields", action="store_true", help="every key with its description")
     show.set_defaults(func=cmd_config_show)
 

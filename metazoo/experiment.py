@@ -5,6 +5,7 @@ Nothing is built or written until every section validated, so bad input leaves n
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 from dataclasses import dataclass
@@ -101,6 +102,18 @@ def defaults_layers(method: str, agent: str, family: str, preset: str) -> tuple[
             f"unknown preset {preset!r} for {method} on {family}; valid presets: {', '.join(sorted(presets_seen))}"
         )
     return merged, sources
+
+
+def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that choose an experiment (``resolve``'s arguments), for every command that takes one."""
+    parser.add_argument("--method", help="method plugin (default: emerald)")
+    parser.add_argument("--agent", help="agent plugin: ppo or sac (default: sac)")
+    parser.add_argument("--family", help="task family (default: pendulum)")
+    parser.add_argument("--preset", help="budget preset: cpu (minutes) or paper (default: cpu)")
+    parser.add_argument("--seed", type=int, help="seed (default: 0)")
+    parser.add_argument("--config", help="YAML file of experiment/method/agent/family sections")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override one setting, e.g. --set agent.learning_rate=1e-4 (repeatable)")
 
 
 def resolve(

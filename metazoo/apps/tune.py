@@ -35,10 +35,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from metazoo.cli import _experiment_args
 from metazoo.config import SECTIONS, to_yaml
 from metazoo.errors import ConfigError, MetazooError, TrainingDivergedError
-from metazoo.experiment import Experiment, resolve
+from metazoo.experiment import Experiment, add_experiment_arguments, resolve
 from metazoo.interfaces import TaskDistribution, TaskSets
 from metazoo.rundir import write_atomic, write_json
 
@@ -635,7 +634,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("tune", help="tune a method on the shared grid (paper App. N) with Optuna",
                               description="Tune gamma x learning rate (and plugin axes with --space extended) "
                               "on validation tasks held out from the training tasks; writes best.yaml.")
-    _experiment_args(p)
+    add_experiment_arguments(p)
     p.add_argument("--seeds", type=int, default=3, help="seeds per trial; the score is their mean (default: 3)")
     p.add_argument("--storage", help="Optuna storage: an RDB URL (sqlite:///x.db, postgresql://user:pw@host/db) "
                    "or journal:FILE (default: sqlite in --out)")
