@@ -208,11 +208,20 @@ def test_runs_that_differ_in_their_overrides_are_separate_rows_never_pooled_seed
     assert f"emerald [{ablated}] (PPO)" in markdown_table(list(rows.values()))
 
 
-def test_a_variant_names_its_config_file_and_sorts_its_overrides(tmp_path):
-    from metazoo.apps.report import run_variant
+def test_a_runs_settings_name_its_config_file_and_sort_its_overrides():
+    from metazoo.apps.report import run_settings
 
     legacy = "metazoo train --config /x/ablate.yaml --set=method.beta=1 --set agent.gamma=0.9 --quiet"
-    assert run_variant({"command": legacy}) == "--config ablate.yaml agent.gamma=0.9 method.beta=1"
-    assert run_variant({"overrides": ["method.beta=1"], "config_file": "/x/ablate.yaml"}) == \
-        "--config ablate.yaml method.beta=1"
-    assert run_variant({}) == ""
+    assert run_settings({"command": legacy}) == ["--config ablate.yaml", "agent.gamma=0.9", "method.beta=1"]
+    assert run_settings({"overrides": ["method.beta=1", "experiment.eval_every=9"], "config_file": "/x/ablate.yaml"}) \
+        == ["--config ablate.yaml", "method.beta=1"]
+    assert run_settings({}) == []
+
+
+def test_overrides_every_run_of_a_method_shares_name_no_variant(tmp_path):
+    budget = ["experiment.total_steps=1200", "method.epochs=1"]  # a grid's shared settings
+    for seed in (0, 1, 2):
+        extra = ["method.task_aware=false"] if seed == 2 else []
+        _with_provenance(_write_run(tmp_path, "ppo", "emerald", seed), {"overrides": budget + extra})
+    variants = sorted(r.variant for r in load_runs([tmp_path]))
+    assert variants == ["", "", "method.task_aware=false"]

@@ -43,7 +43,7 @@ TRAIN = "train"
 # --- runs ---------------------------------------------------------------------------------------
 @dataclass
 class Run:
-    """A finished run: its folder, its ``results.json`` and its variant (``run_variant``)."""
+    """A finished run: its folder, its ``results.json`` and its variant (``name_variants``)."""
 
     path: Path
     results: dict[str, Any]
@@ -73,12 +73,12 @@ BOOKKEEPING = frozenset({"experiment.eval_every", "experiment.checkpoint_every",
 """Overrides that change when a run evaluates or saves, not what it learns: they make no variant."""
 
 
-def run_variant(provenance: dict[str, Any]) -> str:
-    """What sets a run apart from its preset: its ``--config`` file's name and its ``--set`` overrides.
+def run_settings(provenance: dict[str, Any]) -> list[str]:
+    """What a run asked for beyond its preset: ``--config NAME`` for a config file, then its ``--set``
+    overrides, sorted, without the ``BOOKKEEPING`` ones.
 
     Read from the provenance's ``config_file`` and ``overrides``; runs recorded before those keys existed
-    give them through the ``--config`` and ``--set`` arguments of their ``command``. The overrides are
-    sorted, without the ``BOOKKEEPING`` ones.
+    give them through the ``--config`` and ``--set`` arguments of their ``command``.
     """
     if "overrides" in provenance:
         config, sets = provenance.get("config_file"), list(provenance["overrides"])
@@ -86,7 +86,22 @@ def run_variant(provenance: dict[str, Any]) -> str:
         given = _flag_values(shlex.split(provenance.get("command", "")))
         config, sets = (given.get("--config") or [None])[-1], given.get("--set", [])
     kept = sorted(item for item in sets if item.partition("=")[0].strip() not in BOOKKEEPING)
-    return " ".join(([f"--config {Path(config).name}"] if config else []) + kept)
+    return ([f"--config {Path(config).name}"] if config else []) + kept
+
+
+def name_variants(runs: Sequence[Run], settings: Sequence[Sequence[str]]) -> None:
+    """Set each run's ``variant``: its settings that not every run of its method, agent and preset shares.
+
+    A grid whose cells all share some overrides (a budget, a test's small networks) stays one row per
+    method; an ablation beside its method's runs becomes a row of its own, named by what it changed.
+    """
+    groups: dict[tuple[str, str, str], list[int]] = {}
+    for i, run in enumerate(runs):
+        groups.setdefault((run.results["agent"], run.results["method"], run.results["preset"]), []).append(i)
+    for members in groups.values():
+        common = set.intersection(*(set(settings[i]) for i in members))
+        for i in members:
+            runs[i].variant = " ".join(item for item in settings[i] if item not in common)
 
 
 def _flag_values(args: Sequence[str]) -> dict[str, list[str]]:
@@ -140,8 +155,10 @@ class _ResultsShape(BaseModel):
 
 
 def load_runs(paths: Iterable[str | Path]) -> list[Run]:
-    """Every finished run under ``paths``; a ``results.json`` of the wrong shape is a one-line error naming it."""
-    runs = []
+    """Every finished run under ``paths``, its variant named; a ``results.json`` of the wrong shape is a one-line
+    error naming it."""
+    runs: list[Run] = []
+    settings: list[list[str]] = []
     for p in find_runs(paths):
         data = read_json(p / RESULTS)
         try:
@@ -151,8 +168,9 @@ def load_runs(paths: Iterable[str | Path]) -> list[Run]:
             where = ".".join(map(str, first["loc"])) or "the top level"
             raise ConfigError(f"{p / RESULTS} is not a metazoo results file ({where}: {first['msg']}); leave that "
                               "run out, or move the file away") from None
-        provenance = read_json(p / PROVENANCE) if (p / PROVENANCE).is_file() else {}
-        runs.append(Run(p, data, run_variant(provenance)))
+        runs.append(Run(p, data))
+        settings.append(run_settings(read_json(p / PROVENANCE) if (p / PROVENANCE).is_file() else {}))
+    name_variants(runs, settings)
     return runs
 
 
