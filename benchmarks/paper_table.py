@@ -110,7 +110,7 @@ def table(paths: list[str], families: str, regimes: str) -> str:
         for agent in ("ppo", "sac"):
             for method in [m for base in ORDER for m in [base, *sorted(v for v in present if v.startswith(f"{base} ["))]]:
                 cells = [entries.get((family, r, agent, method)) for r in columns]
-                paper = PAPER.get((agent, method.split(" [")[0]), {}).get(family)  # a variant beside its method's
+                paper = PAPER.get((agent, method), {}).get(family)  # none for a variant: the paper has no such row
                 if all(c is None for c in cells):
                     continue
                 name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"
