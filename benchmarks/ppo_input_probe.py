@@ -1,0 +1,161 @@
+"""Is PPO hurt by EMERALD's x itself, or by any redundant 8-d embedding of Pendulum's 3-d state?
+
+    python benchmarks/ppo_input_probe.py --seeds 0 1 2 --steps 100000 --out benchmarks/measurements/ppo-input-probe.md
+
+EMERALD-PPO is below plain PPO on Pendulum even when the policy sees x standardised, although an affine
+read-out recovers the state from x at R^2 0.999 (the ledger). This probe trains SB3's PPO, with metazoo's
+Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under four observations of the same state s:
+
+- ``state``: s itself, (cos theta, sin theta, theta-dot), what plain PPO sees in the ledger;
+- ``random-affine``: A s' + b, s' the state standardised by random-policy statistics (as psi's input), A a
+  random 3 x 8 Gaussian matrix and b uniform in [-6, 6], the offsets and spreads that EMERALD's x has;
+- ``random-linear``: A s' standardised per coordinate (what ``method.policy_input=standardised`` does);
+- ``emerald-x``: psi(s, z = 0) of a task-agnostic EMERALD ARM fitted by metazoo on its cpu-preset offline
+  data (the same seed), the policy input of the ``method.task_aware=false`` ledger row.
+
+Each is scored by 10 deterministic episodes after training. If the random embeddings cost PPO as much as
+EMERALD's x, the input's geometry (8 correlated coordinates for 3 degrees of freedom) explains the gap; if
+only ``emerald-x`` does, something psi adds beyond an affine map does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from scipy import stats
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from metazoo.experiment import resolve
+from metazoo.progress import Progress
+from metazoo.train import Trainer
+
+Embed = Callable[[np.ndarray], np.ndarray]
+CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x")
+
+
+class Embedded(gym.ObservationWrapper):
+    """Pendulum with its observation replaced by ``embed(obs)``."""
+
+    def __init__(self, env: gym.Env, embed: Embed, dim: int) -> None:
+        super().__init__(env)
+        self.embed = embed
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return self.embed(observation[None].astype(np.float32))[0].astype(np.float32)
+
+
+def random_states(n: int, seed: int) -> np.ndarray:
+    """Pendulum-v1 observations under a random policy (the ARM's data distribution)."""
+    env = gym.make("Pendulum-v1")
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    out = []
+    for _ in range(n):
+        out.append(obs)
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return np.asarray(out, dtype=np.float32)
+
+
+def emerald_psi(seed: int) -> tuple[Embed, int]:
+    """psi(s, 0) of a task-agnostic EMERALD ARM fitted on the Pendulum cpu preset's offline data."""
+    exp = resolve(method="emerald", agent="ppo", family="pendulum", preset="cpu", seed=seed,
+                  overrides=["method.task_aware=false"])
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer.start(exp, Path(tmp) / "run", Progress(enabled=False))
+        trainer.pretrain()
+    arm = trainer.method.arm
+
+    @torch.no_grad()
+    def embed(obs: np.ndarray) -> np.ndarray:
+        s = torch.as_tensor(obs)
+        return arm.psi(s, s.new_zeros(len(s), exp.method.context_dim)).numpy()
+
+    return embed, exp.method.latent_dim
+
+
+def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
+    """The observation map of ``condition`` for ``seed``, and its output size."""
+    if condition == "emerald-x":
+        return emerald_psi(seed)
+    states = random_states(5000, seed)
+    mean, std = states.mean(0), states.std(0)
+    if condition == "state":
+        return (lambda s: s), 3
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(3, dim)).astype(np.float32)
+    if condition == "random-affine":
+        b = rng.uniform(-6, 6, size=dim).astype(np.float32)
+        return (lambda s: (s - mean) / std @ a + b), dim
+    if condition == "random-linear":
+        x = (states - mean) / std @ a
+        x_mean, x_std = x.mean(0), x.std(0)
+        return (lambda s: ((s - mean) / std @ a - x_mean) / x_std), dim
+    raise ValueError(f"unknown condition {condition!r}; choose from {', '.join(CONDITIONS)}")
+
+
+def train_and_score(condition: str, seed: int, steps: int, episodes: int = 10) -> tuple[float, float]:
+    """Mean return of ``episodes`` deterministic episodes after ``steps`` of PPO, and the CPU seconds."""
+    torch.set_num_threads(1)
+    started = time.process_time()
+    embed, dim = embedding(condition, seed)
+    exp = resolve(method="none", agent="ppo", family="pendulum", preset="cpu", seed=seed)
+    cfg = exp.agent
+    from metazoo_agents.agent import ACTIVATIONS, COMMON_FIELDS
+
+    def wrap(env: gym.Env) -> gym.Env:
+        return Embedded(env, embed, dim)
+
+    venv = make_vec_env("Pendulum-v1", n_envs=int(cfg.n_envs), seed=seed, wrapper_class=wrap)
+    settings = {k: v for k, v in cfg.model_dump().items() if k not in COMMON_FIELDS}
+    model = exp.agent_cls.algorithm(
+        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
+        policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": ACTIVATIONS[cfg.activation]}, **settings)
+    model.learn(steps)
+    eval_env = make_vec_env("Pendulum-v1", n_envs=1, seed=seed + 10_000, wrapper_class=wrap)
+    mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=episodes, deterministic=True)
+    return float(mean), time.process_time() - started
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=100_000, help="PPO transitions per run (default: 100000)")
+    p.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=CONDITIONS)
+    p.add_argument("--out", help="also write the Markdown table to this file")
+    args = p.parse_args(argv)
+    returns: dict[str, list[float]] = {c: [] for c in args.conditions}
+    for seed in args.seeds:
+        for condition in args.conditions:
+            ret, cpu = train_and_score(condition, seed, args.steps)
+            returns[condition].append(ret)
+            print(f"[probe] seed {seed} {condition}: return {ret:.1f} ({cpu / 60:.1f} CPU-min)", flush=True)
+    base = returns.get("state")
+    lines = [f"PPO on Pendulum-v1 under four observations of its state, {args.steps} transitions, seeds "
+             f"{' '.join(map(str, args.seeds))} (`python benchmarks/ppo_input_probe.py --seeds "
+             f"{' '.join(map(str, args.seeds))} --steps {args.steps}`); mean return of 10 deterministic episodes.",
+             "", "| observation | return, mean ± std | per seed | Welch p against `state` |", "|---|---|---|---|"]
+    for condition, values in returns.items():
+        p_value = "" if base is None or condition == "state" or len(values) < 2 else \
+            f"{stats.ttest_ind(values, base, equal_var=False).pvalue:.2g}"
+        lines.append(f"| {condition} | {np.mean(values):.0f} ± {np.std(values, ddof=1) if len(values) > 1 else 0:.0f} "
+                     f"| {' / '.join(f'{v:.0f}' for v in values)} | {p_value} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

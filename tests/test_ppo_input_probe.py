@@ -1,0 +1,52 @@
+"""The PPO input probe's random embeddings carry the state affinely, at the offsets and scales they claim."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def probe():
+    spec = importlib.util.spec_from_file_location("ppo_input_probe", ROOT / "benchmarks" / "ppo_input_probe.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _affine_r2(x: np.ndarray, s: np.ndarray) -> np.ndarray:
+    features = np.c_[x, np.ones(len(x))]
+    fit = features @ np.linalg.lstsq(features, s, rcond=None)[0]
+    return 1 - ((fit - s) ** 2).mean(0) / s.var(0)
+
+
+@pytest.mark.parametrize("condition", ["random-affine", "random-linear"])
+def test_random_embeddings_are_8d_affine_maps_of_the_state(probe, condition):
+    embed, dim = probe.embedding(condition, seed=3)
+    states = probe.random_states(2000, seed=4)
+    x = embed(states)
+    assert dim == 8 and x.shape == (2000, 8)
+    assert np.linalg.matrix_rank(x - x.mean(0), tol=1e-3) == 3  # 8 coordinates, 3 degrees of freedom
+    assert (_affine_r2(x, states) > 0.999).all()
+
+
+def test_random_linear_is_standardised_and_random_affine_is_offset(probe):
+    states = probe.random_states(5000, seed=0)  # the draw the statistics of seed 0 come from
+    linear = probe.embedding("random-linear", seed=0)[0](states)
+    np.testing.assert_allclose(linear.mean(0), 0, atol=1e-4)
+    np.testing.assert_allclose(linear.std(0), 1, atol=1e-3)
+    offsets = probe.embedding("random-affine", seed=0)[0](states).mean(0)
+    assert np.abs(offsets).max() > 1.0  # b in [-6, 6] shifts the coordinates away from 0
+
+
+def test_state_is_the_observation_itself_and_unknown_conditions_are_refused(probe):
+    states = probe.random_states(10, seed=0)
+    embed, dim = probe.embedding("state", seed=0)
+    assert dim == 3 and np.array_equal(embed(states), states)
+    with pytest.raises(ValueError, match="unknown condition 'x'"):
+        probe.embedding("x", seed=0)
