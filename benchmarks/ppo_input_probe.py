@@ -1,6 +1,7 @@
 """Is PPO hurt by EMERALD's x itself, or by any redundant 8-d embedding of Pendulum's 3-d state?
 
-    python benchmarks/ppo_input_probe.py --seeds 0 1 2 --steps 100000 --out benchmarks/measurements/ppo-input-probe.md
+    python benchmarks/ppo_input_probe.py --seeds 0 1 2 3 4 --steps 100000 \
+        --runs benchmarks/measurements/ppo-input-probe.jsonl --out benchmarks/measurements/ppo-input-probe.md
 
 EMERALD-PPO is below plain PPO on Pendulum even when the policy sees x standardised, although an affine
 read-out recovers the state from x at R^2 0.999 (the ledger). This probe trains SB3's PPO, with metazoo's
@@ -13,14 +14,18 @@ Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under four observation
 - ``emerald-x``: psi(s, z = 0) of a task-agnostic EMERALD ARM fitted by metazoo on its cpu-preset offline
   data (the same seed), the policy input of the ``method.task_aware=false`` ledger row.
 
-Each is scored by 10 deterministic episodes after training. If the random embeddings cost PPO as much as
-EMERALD's x, the input's geometry (8 correlated coordinates for 3 degrees of freedom) explains the gap; if
-only ``emerald-x`` does, something psi adds beyond an affine map does.
+Each is scored by 10 deterministic episodes after training. ``--runs`` keeps one JSON line per finished
+(condition, seed, steps), so a killed probe resumes where it stopped and more seeds can be added later.
+
+If the random embeddings cost PPO as much as EMERALD's x, the input's geometry (8 correlated coordinates
+for 3 degrees of freedom) explains the gap; if only ``emerald-x`` does, something psi adds beyond an
+affine map does.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 from collections.abc import Callable
@@ -127,19 +132,36 @@ def train_and_score(condition: str, seed: int, steps: int, episodes: int = 10) -
     return float(mean), time.process_time() - started
 
 
+def load_runs(path: str | None) -> dict[tuple[str, int, int], float]:
+    """(condition, seed, steps) -> return of the runs ``path`` records (none if it does not exist yet)."""
+    if not path or not Path(path).exists():
+        return {}
+    rows = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+    return {(r["condition"], r["seed"], r["steps"]): r["return"] for r in rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=100_000, help="PPO transitions per run (default: 100000)")
     p.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=CONDITIONS)
+    p.add_argument("--runs", help="JSON-lines file of finished runs: read to skip them, appended to")
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
+    done = load_runs(args.runs)
     returns: dict[str, list[float]] = {c: [] for c in args.conditions}
     for seed in args.seeds:
         for condition in args.conditions:
-            ret, cpu = train_and_score(condition, seed, args.steps)
-            returns[condition].append(ret)
-            print(f"[probe] seed {seed} {condition}: return {ret:.1f} ({cpu / 60:.1f} CPU-min)", flush=True)
+            key = (condition, seed, args.steps)
+            if key not in done:
+                ret, cpu = train_and_score(condition, seed, args.steps)
+                done[key] = ret
+                print(f"[probe] seed {seed} {condition}: return {ret:.1f} ({cpu / 60:.1f} CPU-min)", flush=True)
+                if args.runs:
+                    with open(args.runs, "a") as f:
+                        f.write(json.dumps({"condition": condition, "seed": seed, "steps": args.steps,
+                                            "return": ret, "cpu_s": round(cpu, 1)}) + "\n")
+            returns[condition].append(done[key])
     base = returns.get("state")
     lines = [f"PPO on Pendulum-v1 under four observations of its state, {args.steps} transitions, seeds "
              f"{' '.join(map(str, args.seeds))} (`python benchmarks/ppo_input_probe.py --seeds "
