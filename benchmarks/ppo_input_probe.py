@@ -5,14 +5,16 @@
 
 EMERALD-PPO is below plain PPO on Pendulum even when the policy sees x standardised, although an affine
 read-out recovers the state from x at R^2 0.999 (the ledger). This probe trains SB3's PPO, with metazoo's
-Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under four observations of the same state s:
+Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under five observations of the same state s:
 
 - ``state``: s itself, (cos theta, sin theta, theta-dot), what plain PPO sees in the ledger;
 - ``random-affine``: A s' + b, s' the state standardised by random-policy statistics (as psi's input), A a
   random 3 x 8 Gaussian matrix and b uniform in [-6, 6], the offsets and spreads that EMERALD's x has;
 - ``random-linear``: A s' standardised per coordinate (what ``method.policy_input=standardised`` does);
 - ``emerald-x``: psi(s, z = 0) of a task-agnostic EMERALD ARM fitted by metazoo on its cpu-preset offline
-  data (the same seed), the policy input of the ``method.task_aware=false`` ledger row.
+  data (the same seed), the policy input of the ``method.task_aware=false`` ledger row;
+- ``emerald-affine``: the least-squares affine map of the state closest to that psi on random-policy states:
+  x's offsets, scales and correlations without what psi bends.
 
 Each is scored by 10 deterministic episodes after training. ``--runs`` keeps one JSON line per finished
 (condition, seed, steps), so a killed probe resumes where it stopped and more seeds can be added later.
@@ -43,7 +45,7 @@ from metazoo.progress import Progress
 from metazoo.train import Trainer
 
 Embed = Callable[[np.ndarray], np.ndarray]
-CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x")
+CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x", "emerald-affine")
 
 
 class Embedded(gym.ObservationWrapper):
@@ -91,8 +93,10 @@ def emerald_psi(seed: int) -> tuple[Embed, int]:
 
 def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
     """The observation map of ``condition`` for ``seed``, and its output size."""
-    if condition == "emerald-x":
-        return emerald_psi(seed)
+    if condition.startswith("emerald"):
+        psi, latent = emerald_psi(seed)
+        if condition == "emerald-x":
+            return psi, latent
     states = random_states(5000, seed)
     mean, std = states.mean(0), states.std(0)
     if condition == "state":
@@ -106,6 +110,9 @@ def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
         x = (states - mean) / std @ a
         x_mean, x_std = x.mean(0), x.std(0)
         return (lambda s: ((s - mean) / std @ a - x_mean) / x_std), dim
+    if condition == "emerald-affine":
+        coef = np.linalg.lstsq(np.c_[states, np.ones(len(states))], psi(states), rcond=None)[0].astype(np.float32)
+        return (lambda s: np.c_[s, np.ones(len(s), dtype=np.float32)] @ coef), latent
     raise ValueError(f"unknown condition {condition!r}; choose from {', '.join(CONDITIONS)}")
 
 
@@ -163,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
                                             "return": ret, "cpu_s": round(cpu, 1)}) + "\n")
             returns[condition].append(done[key])
     base = returns.get("state")
-    lines = [f"PPO on Pendulum-v1 under four observations of its state, {args.steps} transitions, seeds "
+    lines = [f"PPO on Pendulum-v1 under {len(returns)} observations of its state, {args.steps} transitions, seeds "
              f"{' '.join(map(str, args.seeds))} (`python benchmarks/ppo_input_probe.py --seeds "
              f"{' '.join(map(str, args.seeds))} --steps {args.steps}`); mean return of 10 deterministic episodes.",
              "", "| observation | return, mean ± std | per seed | Welch p against `state` |", "|---|---|---|---|"]

@@ -50,3 +50,21 @@ def test_state_is_the_observation_itself_and_unknown_conditions_are_refused(prob
     assert dim == 3 and np.array_equal(embed(states), states)
     with pytest.raises(ValueError, match="unknown condition 'x'"):
         probe.embedding("x", seed=0)
+
+
+def test_emerald_affine_is_the_least_squares_affine_fit_of_psi(probe, monkeypatch):
+    weights = np.random.default_rng(0).normal(size=(3, 8)).astype(np.float32)
+
+    def fake_psi(seed):  # a bent map of the state, standing in for a fitted ARM's psi
+        return (lambda s: np.tanh(s @ weights) + 2.0), 8
+
+    monkeypatch.setattr(probe, "emerald_psi", fake_psi)
+    states = probe.random_states(5000, seed=1)
+    psi = fake_psi(1)[0](states)
+    affine, dim = probe.embedding("emerald-affine", seed=1)
+    x = affine(states)
+    assert dim == 8
+    assert (_affine_r2(x, states) > 0.999).all()  # affine in the state...
+    residual = psi - x
+    np.testing.assert_allclose(np.c_[states, np.ones(len(states))].T @ residual / len(states), 0, atol=1e-4)
+    assert (residual**2).mean() > 1e-3  # ...and not psi itself, which bends
