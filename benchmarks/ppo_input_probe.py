@@ -31,6 +31,7 @@ import json
 import tempfile
 import time
 from collections.abc import Callable
+from functools import cache
 from pathlib import Path
 
 import gymnasium as gym
@@ -74,6 +75,7 @@ def random_states(n: int, seed: int) -> np.ndarray:
     return np.asarray(out, dtype=np.float32)
 
 
+@cache
 def emerald_psi(seed: int) -> tuple[Embed, int]:
     """psi(s, 0) of a task-agnostic EMERALD ARM fitted on the Pendulum cpu preset's offline data."""
     exp = resolve(method="emerald", agent="ppo", family="pendulum", preset="cpu", seed=seed,
@@ -116,6 +118,31 @@ def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
     raise ValueError(f"unknown condition {condition!r}; choose from {', '.join(CONDITIONS)}")
 
 
+def states_of(theta: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """Pendulum observations (cos theta, sin theta, theta-dot) of angles and angular velocities."""
+    return np.stack([np.cos(theta), np.sin(theta), speed], axis=-1).astype(np.float32)
+
+
+def upright_resolution(embed: Embed, points: int = 4000, eps: float = 1e-3) -> float:
+    """How finely ``embed`` resolves states near upright, relative to the whole state space.
+
+    At each state, the smallest singular value of the Jacobian of ``embed`` with respect to (theta,
+    theta-dot) (finite differences) is the least distance in the embedding per unit of state change. The
+    figure is its median over upright states (|theta| < 0.3, |theta-dot| < 1, where a swing-up must balance)
+    over its median over states drawn uniformly from the whole space: below 1, the map squeezes the states
+    the balance needs to tell apart.
+    """
+    rng = np.random.default_rng(0)
+    theta, speed = rng.uniform(-np.pi, np.pi, points), rng.uniform(-8, 8, points)
+    theta[: points // 2] *= 0.3 / np.pi  # half the points upright
+    speed[: points // 2] /= 8
+    base = embed(states_of(theta, speed))
+    jac = np.stack([(embed(states_of(theta + eps, speed)) - base) / eps,
+                    (embed(states_of(theta, speed + eps)) - base) / eps], axis=-1)  # (points, dim, 2)
+    smallest = np.linalg.svd(jac, compute_uv=False)[:, -1]
+    return float(np.median(smallest[: points // 2]) / np.median(smallest[points // 2:]))
+
+
 def train_and_score(condition: str, seed: int, steps: int, episodes: int = 10) -> tuple[float, float]:
     """Mean return of ``episodes`` deterministic episodes after ``steps`` of PPO, and the CPU seconds."""
     torch.set_num_threads(1)
@@ -139,6 +166,15 @@ def train_and_score(condition: str, seed: int, steps: int, episodes: int = 10) -
     return float(mean), time.process_time() - started
 
 
+def geometry_table(seeds: list[int], conditions: list[str]) -> str:
+    """Markdown: ``upright_resolution`` of every condition's embedding for every seed."""
+    rows = ["| observation | upright resolution, per seed | mean |", "|---|---|---|"]
+    for condition in conditions:
+        values = [upright_resolution(embedding(condition, seed)[0]) for seed in seeds]
+        rows.append(f"| {condition} | {' / '.join(f'{v:.2f}' for v in values)} | {np.mean(values):.2f} |")
+    return "\n".join(rows) + "\n"
+
+
 def load_runs(path: str | None) -> dict[tuple[str, int, int], float]:
     """(condition, seed, steps) -> return of the runs ``path`` records (none if it does not exist yet)."""
     if not path or not Path(path).exists():
@@ -152,9 +188,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=100_000, help="PPO transitions per run (default: 100000)")
     p.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=CONDITIONS)
+    p.add_argument("--geometry", action="store_true",
+                   help="print each embedding's upright resolution instead of training (no PPO; one ARM fit a seed)")
     p.add_argument("--runs", help="JSON-lines file of finished runs: read to skip them, appended to")
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
+    if args.geometry:
+        print(geometry_table(args.seeds, [c for c in args.conditions if c != "state"]))
+        return 0
     done = load_runs(args.runs)
     returns: dict[str, list[float]] = {c: [] for c in args.conditions}
     for seed in args.seeds:

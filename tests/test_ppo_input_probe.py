@@ -68,3 +68,13 @@ def test_emerald_affine_is_the_least_squares_affine_fit_of_psi(probe, monkeypatc
     residual = psi - x
     np.testing.assert_allclose(np.c_[states, np.ones(len(states))].T @ residual / len(states), 0, atol=1e-4)
     assert (residual**2).mean() > 1e-3  # ...and not psi itself, which bends
+
+
+def test_upright_resolution_is_one_for_the_state_and_below_one_for_a_map_that_squeezes_upright(probe):
+    assert probe.upright_resolution(lambda s: s) == pytest.approx(1.0, abs=1e-2)
+
+    def squeeze(s):  # theta-dot shrunk tenfold where the pendulum stands up (cos theta = 1)
+        scale = 0.1 + 0.9 * (1 - s[:, :1]) / 2
+        return np.c_[s[:, :2], s[:, 2:] * scale]
+
+    assert probe.upright_resolution(squeeze) < 0.5
