@@ -90,6 +90,11 @@ def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
     return shown
 
 
+def with_variants(present: set[str]) -> list[str]:
+    """``ORDER``'s methods, each followed by its variant rows among ``present`` (``emerald [method.x=y]``)."""
+    return [m for base in ORDER for m in [base, *sorted(v for v in present if v.startswith(f"{base} ["))]]
+
+
 def table(paths: list[str], families: str, regimes: str) -> str:
     """The Markdown tables, one per family with runs in ``paths``, beside the paper's numbers."""
     columns = regimes.split(",")
@@ -108,7 +113,7 @@ def table(paths: list[str], families: str, regimes: str) -> str:
         lines.append("|---" * (len(heads) + 3) + "|")
         present = {key[3] for key in entries if key[0] == family}
         for agent in ("ppo", "sac"):
-            for method in [m for base in ORDER for m in [base, *sorted(v for v in present if v.startswith(f"{base} ["))]]:
+            for method in with_variants(present):
                 cells = [entries.get((family, r, agent, method)) for r in columns]
                 paper = PAPER.get((agent, method), {}).get(family)  # none for a variant: the paper has no such row
                 if all(c is None for c in cells):

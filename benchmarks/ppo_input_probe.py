@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -44,6 +45,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from metazoo.experiment import resolve
 from metazoo.progress import Progress
 from metazoo.train import Trainer
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from throughput import raw_sb3_model  # noqa: E402 - the sibling script's SB3 model with metazoo's agent settings
 
 Embed = Callable[[np.ndarray], np.ndarray]
 CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x", "emerald-affine")
@@ -149,17 +153,11 @@ def train_and_score(condition: str, seed: int, steps: int, episodes: int = 10) -
     started = time.process_time()
     embed, dim = embedding(condition, seed)
     exp = resolve(method="none", agent="ppo", family="pendulum", preset="cpu", seed=seed)
-    cfg = exp.agent
-    from metazoo_agents.agent import ACTIVATIONS, COMMON_FIELDS
 
     def wrap(env: gym.Env) -> gym.Env:
         return Embedded(env, embed, dim)
 
-    venv = make_vec_env("Pendulum-v1", n_envs=int(cfg.n_envs), seed=seed, wrapper_class=wrap)
-    settings = {k: v for k, v in cfg.model_dump().items() if k not in COMMON_FIELDS}
-    model = exp.agent_cls.algorithm(
-        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
-        policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": ACTIVATIONS[cfg.activation]}, **settings)
+    model = raw_sb3_model(exp, "Pendulum-v1", seed, wrapper_class=wrap)
     model.learn(steps)
     eval_env = make_vec_env("Pendulum-v1", n_envs=1, seed=seed + 10_000, wrapper_class=wrap)
     mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=episodes, deterministic=True)

@@ -46,15 +46,16 @@ RAW_ENVS = {"pendulum": "Pendulum-v1", "cartpole": "CartPole-v1",
             "halfcheetah-volume": "HalfCheetah-v5", "halfcheetah-direction": "HalfCheetah-v5"}
 
 
-def raw_sb3_model(exp: Any, env_id: str, seed: int) -> Any:
-    """The SB3 algorithm behind ``exp``'s agent, with its settings, on a plain gymnasium env."""
+def raw_sb3_model(exp: Any, env_id: str, seed: int, wrapper_class: Callable[..., Any] | None = None) -> Any:
+    """The SB3 algorithm behind ``exp``'s agent, with its settings, on a plain gymnasium env (each sub-env
+    wrapped by ``wrapper_class`` if given)."""
     from metazoo_agents.agent import ACTIVATIONS, COMMON_FIELDS, SB3Agent
     from stable_baselines3.common.env_util import make_vec_env
 
     if not issubclass(exp.agent_cls, SB3Agent):
         raise TypeError(f"agent {exp.agent_cls.name!r} is not an SB3 agent")
     cfg = exp.agent
-    venv = make_vec_env(env_id, n_envs=int(cfg.n_envs), seed=seed)
+    venv = make_vec_env(env_id, n_envs=int(cfg.n_envs), seed=seed, wrapper_class=wrapper_class)
     settings = {k: v for k, v in cfg.model_dump().items() if k not in COMMON_FIELDS}
     return exp.agent_cls.algorithm(
         "MlpPolicy", venv, seed=seed, device="cpu", verbose=0,

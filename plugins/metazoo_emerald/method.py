@@ -85,10 +85,12 @@ class Emerald(Method):
         return {"arm_updates": self.updates}
 
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
-        standardise = self.x_stats if self.config.policy_input == "standardised" else None
-        if standardise is None and self.config.policy_input == "standardised":
-            raise MetazooError("method.policy_input=standardised needs x's statistics from the ARM fit, which this "
-                               "checkpoint predates; use method.policy_input=raw or train a new run")
+        standardise = None
+        if self.config.policy_input == "standardised":
+            if self.x_stats is None:
+                raise MetazooError("method.policy_input=standardised needs x's statistics from the ARM fit, which "
+                                   "this checkpoint predates; use method.policy_input=raw or train a new run")
+            standardise = self.x_stats
         return ARMObservation(venv, self.arm, self.spec, length=self.config.history_length, reset_on="trial",
                               standardise=standardise)
 
