@@ -6,7 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from metazoo_emerald.config import EmeraldConfig
-from metazoo_emerald.diagnose import linear_task_signal, main, task_probe, task_values
+from metazoo_emerald.diagnose import (
+    linear_task_signal,
+    main,
+    mlp_state_r2,
+    state_r2,
+    task_probe,
+    task_values,
+    verdict,
+)
 from metazoo_emerald.method import Emerald
 
 from metazoo.apps.testing import fake_dataset
@@ -101,3 +109,21 @@ def test_context_noise_is_what_the_context_alone_moves_x_by():
         noise[aware] = diagnose_arm(fit.method.arm, data, min_history=5, samples=100)["x_context_noise"]
     assert noise[False] == 0.0  # z = 0: another window of the task leaves x as it is
     assert 0.0 < noise[True] < 1.0
+
+
+def test_mlp_read_out_recovers_what_the_linear_one_misses_and_only_what_x_holds():
+    rng = np.random.default_rng(0)
+    state = rng.uniform(-3, 3, size=(1200, 2))
+    x = np.c_[np.cos(state[:, 0]), np.sin(state[:, 0]), rng.normal(size=len(state))]  # s0 as an angle; no s1
+    linear = state_r2(x, state)
+    mlp = mlp_state_r2(x, state, seed=0)
+    assert linear[0] < 0.8 < 0.95 < mlp[0]  # s0 is in x, but not as an affine function of it
+    assert mlp[1] < 0.1 and linear[1] < 0.1  # s1 is not in x at all: the held-out half says so
+    assert mlp_state_r2(x, state, seed=0) == pytest.approx(mlp)  # the seed fixes the read-out
+
+
+def test_verdict_names_the_read_out_it_judges_by():
+    losses = {name: {"model": 1.0} for name in ("own", "last row shuffled", "other task")}
+    report = {"r2": [0.5, 1.0], "snr": 0.1, "losses": losses}
+    assert "worst R2 0.50 < 0.95" in verdict(report)
+    assert "worst R2 0.97, MLP read-out" in verdict({**report, "r2_mlp": [0.97, 0.99]})

@@ -1,8 +1,8 @@
 """What a trained EMERALD ARM gives the policy: state information in x, task information in z.
 
-    python -m metazoo_emerald.diagnose RUN [RUN ...] [--tasks 8] [--steps 4000] [--min-history 50]
+    python -m metazoo_emerald.diagnose RUN [RUN ...] [--tasks 8] [--steps 4000] [--min-history 50] [--mlp]
     python -m metazoo_emerald.diagnose --fit [--family pendulum] [--preset cpu] [--seeds 0 1 2]
-        [--set method.epochs=100 ...] [--agnostic]
+        [--set method.epochs=100 ...] [--agnostic] [--mlp]
 
 For each run directory (its latest checkpoint), or with ``--fit`` for an ARM fitted here alone (the
 method's own pretraining: random-policy data on the preset's offline tasks, then the ARM fit; no
@@ -10,6 +10,9 @@ policy), on fresh random-policy data from the training tasks, every sample paire
 trailing window as at policy time (Algorithm 3):
 
 - ``R2(s | x)``: the share of each state coordinate a linear read-out of x recovers (1: nothing lost);
+  with ``--mlp``, also what a small MLP read-out recovers on the half of the data it was not fitted on
+  (the policy is an MLP: a coordinate that only this read-out recovers is still in x; one that neither
+  recovers is not);
 - ``x spread``: the mean squared distance between the x of two random samples (the regulariser's
   exp(-C_d d^2) reads this d^2; a spread far below the state's says x has collapsed);
 - ``x context noise``: how much of that spread a change of context alone makes, the mean squared
@@ -62,6 +65,38 @@ def state_r2(x: np.ndarray, obs: np.ndarray) -> np.ndarray:
     coef, *_ = np.linalg.lstsq(design, obs, rcond=None)
     residual = ((design @ coef - obs) ** 2).sum(0)
     return 1 - residual / np.maximum(((obs - obs.mean(0)) ** 2).sum(0), 1e-12)
+
+
+def mlp_state_r2(x: np.ndarray, obs: np.ndarray, *, seed: int, steps: int = 2000, hidden: int = 128) -> np.ndarray:
+    """Held-out R^2 of each column of ``obs`` from a two-layer ReLU MLP read-out of ``x``.
+
+    Fitted by Adam on a random half of the rows (inputs and targets standardised on that half), scored on
+    the other half, so a read-out that memorises scores below one that generalises.
+    """
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(x))
+    fit, held = order[: len(x) // 2], order[len(x) // 2:]
+    x_mean, x_std = x[fit].mean(0), x[fit].std(0) + 1e-8
+    s_mean, s_std = obs[fit].mean(0), obs[fit].std(0) + 1e-8
+    inputs = torch.as_tensor((x - x_mean) / x_std, dtype=torch.float32)
+    targets = torch.as_tensor((obs - s_mean) / s_std, dtype=torch.float32)
+    generator = torch.Generator().manual_seed(seed)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
+                                  torch.nn.ReLU(), torch.nn.Linear(hidden, obs.shape[1]))
+    optimiser = torch.optim.Adam(net.parameters(), lr=1e-3)
+    fit_rows = torch.as_tensor(fit)
+    for _ in range(steps):
+        batch = fit_rows[torch.randint(len(fit_rows), (min(256, len(fit_rows)),), generator=generator)]
+        loss = (net(inputs[batch]) - targets[batch]).pow(2).mean()
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    with torch.no_grad():
+        residual = (net(inputs[held]) - targets[held]).pow(2).sum(0).numpy()
+    spread = ((targets[held] - targets[held].mean(0)) ** 2).sum(0).numpy()
+    return 1 - residual / np.maximum(spread, 1e-12)
 
 
 def task_snr(z: np.ndarray, task: np.ndarray) -> float:
@@ -194,8 +229,8 @@ def shortcut_losses(arm: EmeraldARM, data: TransitionDataset, index: np.ndarray,
 
 @torch.no_grad()
 def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, samples: int = 2000,
-                 seed: int = 0) -> dict[str, Any]:
-    """Every figure of the module docstring for ``arm`` on ``data``."""
+                 seed: int = 0, mlp: bool = False) -> dict[str, Any]:
+    """Every figure of the module docstring for ``arm`` on ``data`` (the MLP read-out only with ``mlp``)."""
     if not isinstance(arm, EmeraldARM):
         raise MetazooError(f"diagnose reads EMERALD ARMs, not {type(arm).__name__}; pass an EMERALD run")
     rng = np.random.default_rng(seed)
@@ -208,7 +243,7 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
     index = rng.choice(late, size=min(samples, len(late)), replace=False)
     aware = arm.config.task_aware
     spread = pair_spread(x, rng)
-    return {
+    report = {
         "latent": arm.output_dim,
         "r2": state_r2(x, data.obs).tolist(),
         "x_spread": spread,
@@ -218,17 +253,21 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
         "signal": linear_task_signal(data),
         "losses": shortcut_losses(arm, data, index, length=length, min_history=min_history, rng=rng),
     }
+    if mlp:
+        report["r2_mlp"] = mlp_state_r2(x, data.obs, seed=seed).tolist()
+    return report
 
 
 def verdict(report: dict[str, Any]) -> str:
     """One plain line: does x keep the state, and does z carry the task rather than the previous step."""
-    worst = min(report["r2"])
+    read_out = "r2_mlp" if "r2_mlp" in report else "r2"
+    worst, how = min(report[read_out]), ", MLP read-out" if read_out == "r2_mlp" else ""
     losses = {k: v["model"] for k, v in report["losses"].items()}
     own = max(losses["own"], 1e-12)
     shortcut = losses["last row shuffled"] / own - 1
     task_gain = losses["other task"] / own
-    parts = [f"x keeps the state (worst R2 {worst:.2f})" if worst >= 0.95 else
-             f"x loses state information (worst R2 {worst:.2f} < 0.95)"]
+    parts = [f"x keeps the state (worst R2 {worst:.2f}{how})" if worst >= 0.95 else
+             f"x loses state information (worst R2 {worst:.2f}{how} < 0.95)"]
     if np.isnan(report["snr"]):
         parts.append("z = 0 (task-agnostic ARM)")
     elif shortcut > 0.1:
@@ -241,7 +280,8 @@ def verdict(report: dict[str, Any]) -> str:
     return "verdict: " + "; ".join(parts)
 
 
-def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: int) -> dict[str, Any]:
+def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: int,
+                 mlp: bool = False) -> dict[str, Any]:
     """Load the latest checkpoint of the run at ``path`` and diagnose its ARM on fresh random-policy data."""
     from metazoo.progress import Progress
     from metazoo.train import Trainer
@@ -250,7 +290,7 @@ def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: i
     if not trainer.load_latest():
         raise RunDirError(f"{path} has no checkpoint yet; diagnose a run after its first checkpoint")
     data = fresh_data(trainer.sampler, trainer.sets["train"], trainer.spec, tasks=tasks, steps=steps, seed=seed)
-    return {"run": path, **diagnose_arm(trainer.method.arm, data, min_history=min_history, seed=seed)}
+    return {"run": path, **diagnose_arm(trainer.method.arm, data, min_history=min_history, seed=seed, mlp=mlp)}
 
 
 def fresh_data(sampler: TaskSampler, train: Sequence[TaskDistribution], spec: EnvSpec, *, tasks: int, steps: int,
@@ -288,14 +328,14 @@ def fit_arm(*, family: str, preset: str, seed: int, overrides: Sequence[str]) ->
 
 
 def diagnose_fit(*, family: str, preset: str, seed: int, overrides: Sequence[str], agnostic: bool, tasks: int,
-                 steps: int, min_history: int, data_seed: int) -> dict[str, Any]:
+                 steps: int, min_history: int, data_seed: int, mlp: bool = False) -> dict[str, Any]:
     """Fit an ARM alone (see ``fit_arm``) and diagnose it; with ``agnostic``, also the z = 0 ARM's loss."""
     fit = fit_arm(family=family, preset=preset, seed=seed, overrides=overrides)
     data = fresh_data(fit.sampler, fit.sampler.task_sets()["train"], fit.spec, tasks=tasks, steps=steps,
                       seed=data_seed)
     report = {"run": f"ARM fit {family} {preset} seed {seed} {' '.join(overrides)}".rstrip(),
               "offline_steps": fit.offline_steps, "updates": fit.updates, "cpu_s": fit.cpu_s,
-              **diagnose_arm(fit.method.arm, data, min_history=min_history, seed=data_seed)}
+              **diagnose_arm(fit.method.arm, data, min_history=min_history, seed=data_seed, mlp=mlp)}
     if agnostic:
         blind = fit_arm(family=family, preset=preset, seed=seed, overrides=[*overrides, "method.task_aware=false"])
         report["agnostic_loss"] = diagnose_arm(blind.method.arm, data, min_history=min_history, seed=data_seed)[
@@ -307,6 +347,8 @@ def format_report(report: dict[str, Any]) -> str:
     """The report of one run as plain lines."""
     lines = [f"run {report['run']} (latent {report['latent']})",
              "  R2(s | x) per state coordinate: " + " ".join(f"{v:.3f}" for v in report["r2"]),
+             *(["  R2(s | x), MLP read-out, held out: " + " ".join(f"{v:.3f}" for v in report["r2_mlp"])]
+               if "r2_mlp" in report else []),
              f"  x spread (mean squared pair distance): {report['x_spread']:.3g}",
              f"  x context noise (share of the spread a same-task context change makes): "
              f"{report['x_context_noise']:.2g}",
@@ -343,6 +385,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=4000, help="random-policy transitions to collect")
     parser.add_argument("--min-history", type=int, default=50, help="shortest history a z is measured on")
     parser.add_argument("--seed", type=int, default=123, help="seed of the fresh data and the shuffles")
+    parser.add_argument("--mlp", action="store_true",
+                        help="also fit an MLP read-out of the state from x and score it on held-out data")
     args = parser.parse_args(argv)
     if args.fit == bool(args.runs):
         parser.error("give run directories or --fit, not both or neither")
@@ -350,12 +394,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for path in args.runs:
             print(format_report(diagnose_run(path, tasks=args.tasks, steps=args.steps,
-                                             min_history=args.min_history, seed=args.seed)), flush=True)
+                                             min_history=args.min_history, seed=args.seed, mlp=args.mlp)), flush=True)
         for seed in args.seeds if args.fit else ():
             print(format_report(diagnose_fit(family=args.family, preset=args.preset, seed=seed,
                                              overrides=args.overrides, agnostic=args.agnostic, tasks=args.tasks,
                                              steps=args.steps, min_history=args.min_history,
-                                             data_seed=args.seed)), flush=True)
+                                             data_seed=args.seed, mlp=args.mlp)), flush=True)
     except MetazooError as exc:
         print(f"diagnose: error: {exc}", file=sys.stderr)
         return exc.exit_code
