@@ -53,7 +53,7 @@ def test_linear_task_signal_is_the_gain_of_per_task_affine_models():
 def test_fit_mode_fits_an_arm_alone_and_counts_its_updates(capsys):
     settings = ["method.offline_steps=300", "method.epochs=2", "method.history_length=10", "method.batch_size=64",
                 "method.offline_tasks=3"]
-    argv = ["--fit", "--tasks", "3", "--steps", "300", "--min-history", "5", "--agnostic"]
+    argv = ["--fit", "--tasks", "3", "--steps", "300", "--min-history", "5", "--agnostic", "--mlp"]
     assert main(argv + [arg for s in settings for arg in ("--set", s)]) == 0
     out = capsys.readouterr().out
     assert "ARM fit pendulum cpu seed 0" in out
@@ -61,6 +61,7 @@ def test_fit_mode_fits_an_arm_alone_and_counts_its_updates(capsys):
     assert "300 offline steps" in out and 8 <= updates <= 10  # 3 x 100 samples in groups of 8: 39 groups, 5 batches
     assert "task probe, length from z" in out and "task probe, mass from z" in out
     assert "task-agnostic (z = 0)" in out and "verdict:" in out
+    assert "R2(s | x), MLP read-out, held out:" in out and "R2 1.00, MLP read-out" in out  # Pendulum: kept
 
 
 def test_fit_mode_and_run_directories_exclude_each_other(tmp_path, capsys):

@@ -87,12 +87,13 @@ def mlp_state_r2(x: np.ndarray, obs: np.ndarray, *, seed: int, steps: int = 2000
                                   torch.nn.ReLU(), torch.nn.Linear(hidden, obs.shape[1]))
     optimiser = torch.optim.Adam(net.parameters(), lr=1e-3)
     fit_rows = torch.as_tensor(fit)
-    for _ in range(steps):
-        batch = fit_rows[torch.randint(len(fit_rows), (min(256, len(fit_rows)),), generator=generator)]
-        loss = (net(inputs[batch]) - targets[batch]).pow(2).mean()
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
+    with torch.enable_grad():  # diagnose_arm runs under no_grad
+        for _ in range(steps):
+            batch = fit_rows[torch.randint(len(fit_rows), (min(256, len(fit_rows)),), generator=generator)]
+            loss = (net(inputs[batch]) - targets[batch]).pow(2).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
     with torch.no_grad():
         residual = (net(inputs[held]) - targets[held]).pow(2).sum(0).numpy()
     spread = ((targets[held] - targets[held].mean(0)) ** 2).sum(0).numpy()
