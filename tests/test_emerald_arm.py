@@ -143,6 +143,22 @@ def test_detached_target_gives_psi_no_gradient_through_the_next_state(data):
     assert grads["detached"][1] is None and grads["detached"][0] > 0
 
 
+def test_reconstruction_is_off_by_default_and_adds_its_weighted_term_when_on(data):
+    batch = data.batch(np.arange(64, 128), length=H)
+    paper = make()
+    assert paper.arm.decoder is None and not any(k.startswith("decoder") for k in paper.arm.state_dict())
+    assert set(paper.arm.losses(batch)) == {"total", "transition", "reward", "regulariser"}
+    method = make(reconstruction_weight=2.0)
+    torch.manual_seed(1)  # the regulariser's random pairs
+    losses = method.arm.losses(batch)
+    paper_part = losses["transition"] + losses["reward"] + method.config.beta * losses["regulariser"]
+    assert float(losses["total"]) == pytest.approx(float(paper_part + 2.0 * losses["reconstruction"]), rel=1e-6)
+    method.arm.zero_grad()
+    losses["reconstruction"].backward()  # the decoder's error reaches psi: x is asked to keep the state
+    assert float(method.arm.psi_skip.weight.grad.abs().sum()) > 0
+    assert all(p.grad is None for p in method.arm.tau.parameters())  # and touches nothing else of the model
+
+
 def test_standardisation_is_fitted_stored_and_applied_at_policy_time(trained, data):
     method = trained["task"][0]
     arm = method.arm

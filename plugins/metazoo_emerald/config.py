@@ -27,6 +27,10 @@ class EmeraldConfig(ComponentConfig):
     reward_weight: float = Field(1.0, ge=0, description="Weight of the reward loss (Table 11).")
     beta: float = Field(0.01, ge=0, description="Weight of the regulariser (Table 11 'Regularization').")
     c_d: float = Field(0.1, gt=0, description="C_d of the regulariser (unspecified in the paper; 0.1 in the code).")
+    reconstruction_weight: float = Field(
+        0.0, ge=0, description="Weight of a state-reconstruction loss, the mean squared error of a decoder D(x) "
+        "against the standardised state (not in the paper, which has no decoder: 0 builds none). Asks x to keep "
+        "state coordinates that predict neither the reward nor x's own next value.")
     offline_steps: int = Field(50_000, gt=0, description="Random-policy transitions for ARM training "
                                "(App. M); deducted from the total budget.")
     offline_tasks: int = Field(11, gt=0, description="Training tasks the offline data is split over "

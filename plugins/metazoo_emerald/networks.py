@@ -81,6 +81,9 @@ class EmeraldARM(ARM):
         self.psi_skip = nn.Linear(spec.obs_dim, c.latent_dim)
         self.tau = mlp([c.latent_dim + spec.action_dim] + [c.hidden_dim] * c.tau_layers + [c.latent_dim])
         self.rho = mlp([c.latent_dim + spec.action_dim, c.reward_hidden_dim, c.reward_hidden_dim, 1])
+        # Only with reconstruction_weight > 0, so the paper's ARM has exactly the paper's modules.
+        self.decoder = (mlp([c.latent_dim, c.hidden_dim, c.hidden_dim, spec.obs_dim])
+                        if c.reconstruction_weight else None)
         # Input standardisation (set from the offline data by ``set_normalisation``; identity until then).
         # Buffers, so checkpoints carry them to policy learning, evaluation and resumed runs.
         for key, dim in (("obs", spec.obs_dim), ("row", spec.transition_dim)):
@@ -140,4 +143,9 @@ class EmeraldARM(ARM):
         else:
             regulariser = torch.exp(-c.c_d * torch.linalg.norm(x - x_other))
         total = c.transition_weight * transition + c.reward_weight * reward + c.beta * regulariser
-        return {"total": total, "transition": transition, "reward": reward, "regulariser": regulariser}
+        terms = {"transition": transition, "reward": reward, "regulariser": regulariser}
+        if self.decoder is not None:
+            target = (batch["obs"] - self.obs_mean) / self.obs_std
+            terms["reconstruction"] = ((self.decoder(x) - target) ** 2).mean()
+            total = total + c.reconstruction_weight * terms["reconstruction"]
+        return {"total": total, **terms}
