@@ -9,8 +9,9 @@ method:
   weight_decay: 0.00001
   beta: 0.01
   # With psi(s') trained by the transition loss, x collapses here (pair spread 0.9, regulariser 0.90 of its
-  # ceiling 1, cpu preset); a stop-gradient on the target keeps it spread (13.4) and lifts z's task SNR from
-  # 0.52 to 2.2 (docs/methods/emerald.md). --set method.target=online restores the paper's form.
+  # ceiling 1, cpu preset); a stop-gradient on the target keeps it spread (13.4; diagnose --fit: 9.3 / 51 on
+  # seeds 0 / 1 against 1.0 / 1.9), though not z's task SNR (0.55 / 0.53 against 0.54 / 0.72; docs/methods/emerald.md).
+  # --set method.target=online restores the paper's form.
   target: detached
   offline_tasks: 5
   batch_size: 256
