@@ -65,9 +65,9 @@ class Embedded(gym.ObservationWrapper):
         return self.embed(observation[None].astype(np.float32))[0].astype(np.float32)
 
 
-def random_states(n: int, seed: int) -> np.ndarray:
-    """Pendulum-v1 observations under a random policy (the ARM's data distribution)."""
-    env = gym.make("Pendulum-v1")
+def random_states(n: int, seed: int, env_id: str = "Pendulum-v1") -> np.ndarray:
+    """Observations of ``env_id`` under a random policy (the ARM's data distribution)."""
+    env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
     out = []
@@ -80,10 +80,10 @@ def random_states(n: int, seed: int) -> np.ndarray:
 
 
 @cache
-def emerald_psi(seed: int) -> tuple[Embed, int]:
-    """psi(s, 0) of a task-agnostic EMERALD ARM fitted on the Pendulum cpu preset's offline data."""
-    exp = resolve(method="emerald", agent="ppo", family="pendulum", preset="cpu", seed=seed,
-                  overrides=["method.task_aware=false"])
+def emerald_psi(seed: int, family: str = "pendulum", overrides: tuple[str, ...] = ()) -> tuple[Embed, int]:
+    """psi(s, 0) of a task-agnostic EMERALD ARM fitted on the ``family`` cpu preset's offline data."""
+    exp = resolve(method="emerald", agent="ppo", family=family, preset="cpu", seed=seed,
+                  overrides=["method.task_aware=false", *overrides])
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer.start(exp, Path(tmp) / "run", Progress(enabled=False))
         trainer.pretrain()
@@ -181,6 +181,47 @@ def load_runs(path: str | None) -> dict[tuple[str, int, int], float]:
     return {(r["condition"], r["seed"], r["steps"]): r["return"] for r in rows}
 
 
+def run_grid(train: Callable[[str, int, int], tuple[float, float]], conditions: list[str], seeds: list[int],
+             steps: int, runs: str | None) -> dict[str, list[float]]:
+    """Return per condition over ``seeds``: from ``runs`` where recorded, else ``train(condition, seed, steps)``
+    (its return and CPU seconds), appended to ``runs`` as it finishes so a killed grid resumes."""
+    done = load_runs(runs)
+    returns: dict[str, list[float]] = {c: [] for c in conditions}
+    for seed in seeds:
+        for condition in conditions:
+            key = (condition, seed, steps)
+            if key not in done:
+                ret, cpu = train(condition, seed, steps)
+                done[key] = ret
+                print(f"[probe] seed {seed} {condition}: return {ret:.1f} ({cpu / 60:.1f} CPU-min)", flush=True)
+                if runs:
+                    with open(runs, "a") as f:
+                        f.write(json.dumps({"condition": condition, "seed": seed, "steps": steps,
+                                            "return": ret, "cpu_s": round(cpu, 1)}) + "\n")
+            returns[condition].append(done[key])
+    return returns
+
+
+def returns_table(caption: str, returns: dict[str, list[float]]) -> str:
+    """Markdown: ``caption``, then each condition's return, mean ± std, per seed, Welch p against ``state``."""
+    base = returns.get("state")
+    lines = [caption, "", "| observation | return, mean ± std | per seed | Welch p against `state` |",
+             "|---|---|---|---|"]
+    for condition, values in returns.items():
+        p_value = "" if base is None or condition == "state" or len(values) < 2 or len(base) < 2 else \
+            f"{stats.ttest_ind(values, base, equal_var=False).pvalue:.2g}"
+        lines.append(f"| {condition} | {np.mean(values):.0f} ± {np.std(values, ddof=1) if len(values) > 1 else 0:.0f} "
+                     f"| {' / '.join(f'{v:.0f}' for v in values)} | {p_value} |")
+    return "\n".join(lines) + "\n"
+
+
+def publish(text: str, out: str | None) -> None:
+    """Print ``text``, and write it to ``out`` if given."""
+    print(text)
+    if out:
+        Path(out).write_text(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -194,34 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.geometry:
         print(geometry_table(args.seeds, [c for c in args.conditions if c != "state"]))
         return 0
-    done = load_runs(args.runs)
-    returns: dict[str, list[float]] = {c: [] for c in args.conditions}
-    for seed in args.seeds:
-        for condition in args.conditions:
-            key = (condition, seed, args.steps)
-            if key not in done:
-                ret, cpu = train_and_score(condition, seed, args.steps)
-                done[key] = ret
-                print(f"[probe] seed {seed} {condition}: return {ret:.1f} ({cpu / 60:.1f} CPU-min)", flush=True)
-                if args.runs:
-                    with open(args.runs, "a") as f:
-                        f.write(json.dumps({"condition": condition, "seed": seed, "steps": args.steps,
-                                            "return": ret, "cpu_s": round(cpu, 1)}) + "\n")
-            returns[condition].append(done[key])
-    base = returns.get("state")
-    lines = [f"PPO on Pendulum-v1 under {len(returns)} observations of its state, {args.steps} transitions, seeds "
-             f"{' '.join(map(str, args.seeds))} (`python benchmarks/ppo_input_probe.py --seeds "
-             f"{' '.join(map(str, args.seeds))} --steps {args.steps}`); mean return of 10 deterministic episodes.",
-             "", "| observation | return, mean ± std | per seed | Welch p against `state` |", "|---|---|---|---|"]
-    for condition, values in returns.items():
-        p_value = "" if base is None or condition == "state" or len(values) < 2 else \
-            f"{stats.ttest_ind(values, base, equal_var=False).pvalue:.2g}"
-        lines.append(f"| {condition} | {np.mean(values):.0f} ± {np.std(values, ddof=1) if len(values) > 1 else 0:.0f} "
-                     f"| {' / '.join(f'{v:.0f}' for v in values)} | {p_value} |")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text)
+    returns = run_grid(train_and_score, args.conditions, args.seeds, args.steps, args.runs)
+    seeds = " ".join(map(str, args.seeds))
+    text = returns_table(f"PPO on Pendulum-v1 under {len(returns)} observations of its state, {args.steps} "
+                         f"transitions, seeds {seeds} (`python benchmarks/ppo_input_probe.py --seeds {seeds} "
+                         f"--steps {args.steps}`); mean return of 10 deterministic episodes.", returns)
+    publish(text, args.out)
     return 0
 
 

@@ -1,0 +1,48 @@
+"""The SAC input probe's observations: the state, a standardised random 10-d compression of it, and psi."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def probe():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("sac_input_probe", ROOT / "benchmarks" / "sac_input_probe.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_random_linear_compresses_the_state_to_ten_standardised_coordinates(probe):
+    states = probe.random_states(5000, seed=2, env_id=probe.ENV_ID)  # the draw the statistics of seed 2 use
+    embed, dim = probe.embedding("random-linear", seed=2)
+    x = embed(states)
+    assert states.shape[1] == 17 and dim == 10 and x.shape == (5000, 10)
+    np.testing.assert_allclose(x.mean(0), 0, atol=1e-3)
+    np.testing.assert_allclose(x.std(0), 1, atol=1e-3)
+    features = np.c_[x, np.ones(len(x))]
+    residual = states - features @ np.linalg.lstsq(features, states, rcond=None)[0]
+    r2 = 1 - residual.var(0) / states.var(0)
+    assert 0.3 < r2.mean() < 0.9  # 10 of 17 dimensions: a real loss of state, not a rotation
+
+
+def test_state_is_the_observation_and_emerald_x_is_the_fitted_psi_with_the_arm_settings(probe, monkeypatch):
+    states = probe.random_states(10, seed=0, env_id=probe.ENV_ID)
+    embed, dim = probe.embedding("state", seed=0)
+    assert dim == 17 and np.array_equal(embed(states), states)
+    calls = []
+    monkeypatch.setattr(probe, "emerald_psi", lambda seed, family, settings: calls.append((seed, family, settings))
+                        or ((lambda s: s[:, :10]), 10))
+    assert probe.embedding("emerald-x", seed=3, arm_settings=("method.beta=1",))[1] == 10
+    assert calls == [(3, "halfcheetah-volume", ("method.beta=1",))]
+    with pytest.raises(ValueError, match="unknown condition 'x'"):
+        probe.embedding("x", seed=0)
