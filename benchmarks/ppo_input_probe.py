@@ -97,6 +97,15 @@ def emerald_psi(seed: int, family: str = "pendulum", overrides: tuple[str, ...] 
     return embed, exp.method.latent_dim
 
 
+def standardised_projection(states: np.ndarray, a: np.ndarray, eps: float = 0.0) -> Embed:
+    """s -> A s' with each output coordinate standardised, s' the state standardised per coordinate; every
+    statistic is taken on ``states`` (``eps`` is added to the state's std, for coordinates that barely move)."""
+    mean, std = states.mean(0), states.std(0) + eps
+    x = (states - mean) / std @ a
+    x_mean, x_std = x.mean(0), x.std(0)
+    return lambda s: ((s - mean) / std @ a - x_mean) / x_std
+
+
 def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
     """The observation map of ``condition`` for ``seed``, and its output size."""
     if condition.startswith("emerald"):
@@ -113,9 +122,7 @@ def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
         b = rng.uniform(-6, 6, size=dim).astype(np.float32)
         return (lambda s: (s - mean) / std @ a + b), dim
     if condition == "random-linear":
-        x = (states - mean) / std @ a
-        x_mean, x_std = x.mean(0), x.std(0)
-        return (lambda s: ((s - mean) / std @ a - x_mean) / x_std), dim
+        return standardised_projection(states, a), dim
     if condition == "emerald-affine":
         coef = np.linalg.lstsq(np.c_[states, np.ones(len(states))], psi(states), rcond=None)[0].astype(np.float32)
         return (lambda s: np.c_[s, np.ones(len(s), dtype=np.float32)] @ coef), latent

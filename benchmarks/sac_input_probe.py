@@ -45,6 +45,7 @@ from ppo_input_probe import (  # noqa: E402 - the sibling probe's wrapper, ARM f
     random_states,
     returns_table,
     run_grid,
+    standardised_projection,
 )
 from throughput import raw_sb3_model  # noqa: E402 - the sibling script's SB3 model with metazoo's agent settings
 
@@ -59,15 +60,12 @@ def embedding(condition: str, seed: int, dim: int = 10, arm_settings: tuple[str,
     """The observation map of ``condition`` for ``seed``, and its output size."""
     if condition == "emerald-x":
         return emerald_psi(seed, FAMILY, arm_settings)
-    states = random_states(5000, seed, ENV_ID)
     if condition == "state":
-        return (lambda s: s), states.shape[1]
+        return (lambda s: s), gym.make(ENV_ID).observation_space.shape[0]
     if condition == "random-linear":
-        mean, std = states.mean(0), states.std(0) + 1e-6
+        states = random_states(5000, seed, ENV_ID)
         a = np.random.default_rng(seed).normal(size=(states.shape[1], dim)).astype(np.float32)
-        x = (states - mean) / std @ a
-        x_mean, x_std = x.mean(0), x.std(0)
-        return (lambda s: ((s - mean) / std @ a - x_mean) / x_std), dim
+        return standardised_projection(states, a, eps=1e-6), dim
     raise ValueError(f"unknown condition {condition!r}; choose from {', '.join(CONDITIONS)}")
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,6 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def probe():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     spec = importlib.util.spec_from_file_location("sac_input_probe", ROOT / "benchmarks" / "sac_input_probe.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
