@@ -17,7 +17,8 @@ observations of the same 17-d state s:
   weight of 10 that keeps every coordinate).
 
 Each is scored by 4 deterministic episodes after training; ``--runs`` keeps one JSON line per finished
-(condition, seed, steps), so a killed probe resumes. If the random compression stalls SAC as x does, the
+(condition, seed, steps), so a killed probe resumes; emerald-x under other ARM settings is its own condition,
+``emerald-x [settings]``. If the random compression stalls SAC as x does, the
 latent size at this budget explains EMERALD-SAC's HalfCheetah rows; if only x does, psi adds a problem.
 """
 
@@ -69,10 +70,20 @@ def embedding(condition: str, seed: int, dim: int = 10, arm_settings: tuple[str,
     raise ValueError(f"unknown condition {condition!r}; choose from {', '.join(CONDITIONS)}")
 
 
-def trainer(arm_settings: tuple[str, ...], episodes: int = 4):
-    """``train(condition, seed, steps)``: SAC on ``ENV_ID`` under ``condition``; its mean return, CPU seconds."""
+def label(condition: str, arm_settings: tuple[str, ...]) -> str:
+    """The name ``condition`` is recorded under: emerald-x with other than the default ARM settings carries them,
+    so a ``--runs`` file never answers for an ARM it did not fit."""
+    if condition == "emerald-x" and arm_settings != ARM_SETTINGS:
+        return f"emerald-x [{' '.join(arm_settings)}]"
+    return condition
 
-    def train(condition: str, seed: int, steps: int) -> tuple[float, float]:
+
+def trainer(arm_settings: tuple[str, ...], episodes: int = 4):
+    """``train(name, seed, steps)``: SAC on ``ENV_ID`` under the condition ``label`` named ``name``; its mean
+    return and CPU seconds."""
+
+    def train(name: str, seed: int, steps: int) -> tuple[float, float]:
+        condition = name.split(" [")[0]
         torch.set_num_threads(1)
         started = time.process_time()
         embed, dim = embedding(condition, seed, arm_settings=arm_settings)
@@ -101,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
     arm_settings = tuple(args.arm_settings or ARM_SETTINGS)
-    returns = run_grid(trainer(arm_settings), args.conditions, args.seeds, args.steps, args.runs)
+    names = [label(c, arm_settings) for c in args.conditions]
+    returns = run_grid(trainer(arm_settings), names, args.seeds, args.steps, args.runs)
     seeds = " ".join(map(str, args.seeds))
     text = returns_table(f"SAC on {ENV_ID} under {len(returns)} observations of its state, {args.steps} transitions, "
                          f"seeds {seeds} (`python benchmarks/sac_input_probe.py --seeds {seeds} --steps {args.steps}`;"

@@ -44,3 +44,23 @@ def test_state_is_the_observation_and_emerald_x_is_the_fitted_psi_with_the_arm_s
     assert calls == [(3, "halfcheetah-volume", ("method.beta=1",))]
     with pytest.raises(ValueError, match="unknown condition 'x'"):
         probe.embedding("x", seed=0)
+
+
+def test_a_runs_file_answers_only_for_the_arm_settings_it_recorded(probe, tmp_path, monkeypatch):
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text('{"condition": "emerald-x", "seed": 0, "steps": 10, "return": 5.0, "cpu_s": 1}\n')
+    trained = []
+
+    def fake_trainer(arm_settings):
+        def train(name, seed, steps):
+            trained.append((name, arm_settings))
+            return -1.0, 0.0
+        return train
+
+    monkeypatch.setattr(probe, "trainer", fake_trainer)
+    probe.main(["--seeds", "0", "--steps", "10", "--conditions", "emerald-x", "--runs", str(runs)])
+    assert trained == []  # the default settings' result is on record
+    probe.main(["--seeds", "0", "--steps", "10", "--conditions", "emerald-x", "--runs", str(runs),
+                "--arm-set", "method.latent_dim=32"])
+    assert trained == [("emerald-x [method.latent_dim=32]", ("method.latent_dim=32",))]
+    assert '"condition": "emerald-x [method.latent_dim=32]"' in runs.read_text()
