@@ -83,7 +83,7 @@ def trainer(arm_settings: tuple[str, ...], episodes: int = 4):
     return and CPU seconds."""
 
     def train(name: str, seed: int, steps: int) -> tuple[float, float]:
-        condition = name.split(" [")[0]
+        condition = next(c for c in CONDITIONS if label(c, arm_settings) == name)
         torch.set_num_threads(1)
         started = time.process_time()
         embed, dim = embedding(condition, seed, arm_settings=arm_settings)
