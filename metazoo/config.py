@@ -8,7 +8,8 @@ An experiment is four sections, each validated by the model of the component it 
     family:     {...}   # the task sampler's config_model
 
 Layers, lowest first: the models' defaults; ``families/<family>.yaml``; ``<method>/<family>.yaml``
-(its ``agents.<agent>`` part too: agent keys, and an ``experiment`` mapping for that agent's budget), each
+(its ``agents.<agent>`` part too: agent keys, and ``experiment`` and ``method`` mappings that apply with that
+agent only, e.g. its budget), each
 file's ``presets.<preset>`` part right after it; the user's
 ``--config`` file; ``--set key=value`` overrides.
 """
@@ -182,7 +183,7 @@ def locate_key(section: str, key: str, sources: Sequence[str | Path]) -> str | N
 
     The last one wins because later files override earlier ones. A key counts wherever the layering
     reads it: ``section.key``, ``presets.<p>.section.key``, for the agent section ``agents.<a>.key`` and for
-    the experiment section ``agents.<a>.experiment.key`` too.
+    the experiment and method sections ``agents.<a>.<section>.key`` too.
     """
     found = None
     for source in sources:
@@ -245,17 +246,29 @@ def layer_of(data: Mapping[str, Any], *, agent: str, preset: str, source: str) -
     return base
 
 
+#: Sections an ``agents.<agent>`` part may hold beside the agent's own keys.
+AGENT_SCOPED_SECTIONS = ("experiment", "method")
+
+
 def agent_layer(data: Any, source: str) -> dict[str, Any]:
-    """What ``agents.<agent>`` contributes: its keys to the agent section, its ``experiment`` mapping (if
-    any) to the experiment section, so that one agent can have its own budget (PPO needs more transitions
-    than SAC on Pendulum)."""
+    """What ``agents.<agent>`` contributes: its keys to the agent section, its ``experiment`` and ``method``
+    mappings (if any) to those sections, so that one agent can have its own budget (PPO needs more
+    transitions than SAC on Pendulum) and a method the schedule that goes with it."""
     if data is None:
         return {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: must be a mapping of agent keys to values, not {type(data).__name__}")
     keys = dict(data)
-    experiment = keys.pop("experiment", None)
-    return {"agent": keys} | ({"experiment": experiment} if experiment is not None else {})
+    layer: dict[str, Any] = {"agent": keys}
+    for section in AGENT_SCOPED_SECTIONS:
+        value = keys.pop(section, None)
+        if value is None:
+            continue
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{source}.{section}: must be a mapping of {section} keys to values, "
+                              f"not {type(value).__name__}")
+        layer[section] = value
+    return layer
 
 
 def to_yaml(data: Mapping[str, Any]) -> str:

@@ -150,6 +150,17 @@ def test_an_agent_can_have_its_own_budget_in_a_defaults_file(monkeypatch, tmp_pa
                    overrides=["experiment.total_steps=5000"]).settings.total_steps == 5000
 
 
+def test_an_agent_part_can_set_the_methods_keys_for_that_agent_alone(tmp_path):
+    user = tmp_path / "mine.yaml"
+    user.write_text("presets:\n  cpu:\n    agents:\n      ppo:\n        method: {latent_dim: 3}\n")
+    ppo = resolve(method="emerald", agent="ppo", family="pendulum", preset="cpu", config_file=user)
+    sac = resolve(method="emerald", agent="sac", family="pendulum", preset="cpu", config_file=user)
+    assert (ppo.method.latent_dim, sac.method.latent_dim) == (3, 8)
+    user.write_text("agents:\n  ppo:\n    method: 3\n")
+    with pytest.raises(ConfigError, match=r"mine.yaml agents.ppo.method: must be a mapping of method keys"):
+        resolve(method="emerald", agent="ppo", family="pendulum", config_file=user)
+
+
 def test_a_users_config_file_nests_like_a_defaults_file(tmp_path):
     user = tmp_path / "mine.yaml"
     user.write_text("agents:\n  ppo:\n    gamma: 0.95\n    experiment: {total_steps: 1234}\n"

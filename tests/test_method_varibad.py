@@ -267,10 +267,22 @@ def test_method_contract(agent):
 def test_cli_smoke_and_the_vae_update_count_in_the_results(tmp_path, agent, family):
     results = run_smoke(tmp_path, "varibad", agent, family)
     updates = results["method_summary"]["vae_updates"]
-    assert updates % 8 == 0  # the cpu preset's 8 gradient steps per VAE call
+    per_call = resolve(method="varibad", agent=agent, family=family, preset="cpu").method.updates
+    assert updates % per_call == 0  # the cpu preset's gradient steps per VAE call
     if (agent, family) == ("sac", "pendulum"):
         # one env: the first trial (2 x 200 steps) ends at step 400, the run's one VAE call (update_every 400)
         assert updates == 8
+
+
+@pytest.mark.parametrize("method", ["varibad", "vi-hn"])
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+@pytest.mark.parametrize("family", ["pendulum", "cartpole"])
+def test_the_cpu_preset_gives_the_vae_about_the_updates_of_every_other_learned_model(method, agent, family):
+    """The VAE's schedule is per env step, so PPO's 200k-step Pendulum budget would give it 6.7x the 600
+    updates a 30k-step run gets unless its preset scales the schedule down."""
+    exp = resolve(method=method, agent=agent, family=family, preset="cpu")
+    planned = exp.settings.total_steps // exp.method.update_every * exp.method.updates
+    assert 400 <= planned <= 800, (method, agent, family, planned)
 
 
 def test_sac_buffer_beliefs_never_reach_across_pos_after_the_ring_wraps(pendulum):
