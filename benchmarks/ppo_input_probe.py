@@ -5,7 +5,7 @@
 
 EMERALD-PPO is below plain PPO on Pendulum even when the policy sees x standardised, although an affine
 read-out recovers the state from x at R^2 0.999 (the ledger). This probe trains SB3's PPO, with metazoo's
-Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under five observations of the same state s:
+Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under six observations of the same state s:
 
 - ``state``: s itself, (cos theta, sin theta, theta-dot), what plain PPO sees in the ledger;
 - ``random-affine``: A s' + b, s' the state standardised by random-policy statistics (as psi's input), A a
@@ -13,6 +13,8 @@ Pendulum cpu-preset PPO settings, on one Pendulum-v1 task under five observation
 - ``random-linear``: A s' standardised per coordinate (what ``method.policy_input=standardised`` does);
 - ``emerald-x``: psi(s, z = 0) of a task-agnostic EMERALD ARM fitted by metazoo on its cpu-preset offline
   data (the same seed), the policy input of the ``method.task_aware=false`` ledger row;
+- ``emerald-x-standardised``: that psi with each coordinate standardised by its random-policy statistics
+  (what ``method.policy_input=standardised`` does with the offline data): psi's bends without its offsets;
 - ``emerald-affine``: the least-squares affine map of the state closest to that psi on random-policy states:
   x's offsets, scales and correlations without what psi bends.
 
@@ -50,7 +52,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from throughput import raw_sb3_model  # noqa: E402 - the sibling script's SB3 model with metazoo's agent settings
 
 Embed = Callable[[np.ndarray], np.ndarray]
-CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x", "emerald-affine")
+CONDITIONS = ("state", "random-affine", "random-linear", "emerald-x", "emerald-x-standardised", "emerald-affine")
 
 
 class Embedded(gym.ObservationWrapper):
@@ -123,6 +125,10 @@ def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
         return (lambda s: (s - mean) / std @ a + b), dim
     if condition == "random-linear":
         return standardised_projection(states, a), dim
+    if condition == "emerald-x-standardised":
+        x = psi(states)
+        x_mean, x_std = x.mean(0), x.std(0)
+        return (lambda s: (psi(s) - x_mean) / x_std), latent
     if condition == "emerald-affine":
         coef = np.linalg.lstsq(np.c_[states, np.ones(len(states))], psi(states), rcond=None)[0].astype(np.float32)
         return (lambda s: np.c_[s, np.ones(len(s), dtype=np.float32)] @ coef), latent

@@ -70,6 +70,22 @@ def test_emerald_affine_is_the_least_squares_affine_fit_of_psi(probe, monkeypatc
     assert (residual**2).mean() > 1e-3  # ...and not psi itself, which bends
 
 
+def test_emerald_x_standardised_is_psi_shifted_and_scaled_to_zero_mean_and_unit_spread(probe, monkeypatch):
+    weights = np.random.default_rng(0).normal(size=(3, 8)).astype(np.float32)
+
+    def fake_psi(seed):
+        return (lambda s: 3.0 * np.tanh(s @ weights) + 2.0), 8
+
+    monkeypatch.setattr(probe, "emerald_psi", fake_psi)
+    states = probe.random_states(5000, seed=2)  # the draw the statistics of seed 2 come from
+    x, dim = probe.embedding("emerald-x-standardised", seed=2)
+    assert dim == 8
+    np.testing.assert_allclose(x(states).mean(0), 0, atol=1e-4)
+    np.testing.assert_allclose(x(states).std(0), 1, atol=1e-3)
+    np.testing.assert_allclose(x(states), (np.tanh(states @ weights) - np.tanh(states @ weights).mean(0))
+                               / np.tanh(states @ weights).std(0), atol=1e-3)
+
+
 def test_upright_resolution_is_one_for_the_state_and_below_one_for_a_map_that_squeezes_upright(probe):
     assert probe.upright_resolution(lambda s: s) == pytest.approx(1.0, abs=1e-2)
 
