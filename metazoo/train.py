@@ -375,7 +375,7 @@ class Trainer:
             self.pretrain()
             self.agent = self._build_agent()
             self.checkpoint()
-        remaining = self.policy_budget - self.agent.num_timesteps
+        remaining = self.policy_budget - self.agent.num_timesteps - self.method.extra_env_steps
         self.progress.start("policy", total=self.policy_budget, done=self.agent.num_timesteps)
         if remaining > 0:
             self._learn(remaining)

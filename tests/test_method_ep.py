@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 import torch
 from conftest import smoke_train
+from metazoo_agents.agent import PPOAgent
 from metazoo_ep.config import EpConfig
-from metazoo_ep.method import Ep
+from metazoo_ep.method import Ep, ProbeBudget, ProbeCounter
+from stable_baselines3.common.callbacks import BaseCallback
 
 from metazoo import plugins
-from metazoo.apps.testing import check_method
+from metazoo.apps.testing import check_method, fake_vec_env, small_agent_config
 from metazoo.envs import make_vec_env, spec_of
 
 SMALL = EpConfig(probe_hidden=[8], embedding_hidden=[16], model_hidden=[16], offline_steps=100,
@@ -102,6 +104,32 @@ def test_method_contract(agent):
     check_method(Ep, SMALL, agent=agent, steps=48)
 
 
+class _OneProbePerStep(BaseCallback):
+    """Stands in for the probing env: one probing step per vector step of the agent."""
+
+    def __init__(self, counter: ProbeCounter) -> None:
+        super().__init__()
+        self.counter = counter
+
+    def _on_step(self) -> bool:
+        self.counter.steps += 1
+        return True
+
+
+def test_probing_steps_fill_the_budget_and_ppo_learns_from_every_rollout_it_collected():
+    config = small_agent_config(PPOAgent, n_envs=4, n_steps=16, batch_size=16, n_epochs=2)
+    agent = PPOAgent(config, fake_vec_env("continuous", n_envs=4), seed=0)
+    counter = ProbeCounter()
+    agent.learn(150, [_OneProbePerStep(counter), ProbeBudget(counter)])
+    # rollout 1: 64 agent steps, 16 probes; rollout 2 is sized to (150 - 16 - 64) // 4 = 17 > 16 vector steps:
+    # 128 + 32; then nothing fits. Stopping mid-rollout would leave the second rollout untrained.
+    assert (agent.num_timesteps, counter.steps) == (128, 32)
+    assert agent.model._n_updates == 2 * config.n_epochs
+    counter_before = counter.steps
+    agent.learn(50, [_OneProbePerStep(counter), ProbeBudget(counter)])  # earlier probes are not charged again
+    assert agent.num_timesteps - 128 + counter.steps - counter_before >= 50
+
+
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
                                                ("ppo", "cartpole")])
 def test_cli_smoke_and_probing_steps_count_against_the_budget(tmp_path, agent, family):
@@ -113,7 +141,8 @@ def test_cli_smoke_and_probing_steps_count_against_the_budget(tmp_path, agent, f
     latest = sorted((run / "checkpoints").glob("step-*"))[-1]
     probe_steps = torch.load(latest / "method.pt", weights_only=False)["probe_steps"]
     assert probe_steps > 0
-    # agent steps + probing steps stay within the policy budget, overshooting by at most one vector step
-    n_envs = 2 if agent == "ppo" else 1
-    assert 800 - steps["offline"] <= steps["policy"] + probe_steps < 800 - steps["offline"] + n_envs * 11
+    # agent steps + probing steps fill the policy budget; SAC passes it by at most one vector step and its
+    # probe, PPO by at most the probes of its last rollout
+    budget, used = 800 - steps["offline"], steps["policy"] + probe_steps
+    assert budget <= used < budget + (11 if agent == "sac" else probe_steps)
     assert steps["method"] == probe_steps

@@ -4,7 +4,7 @@ Pretraining (offline, deducted from the budget): the embedding and the embedding
 learn from the prediction loss, the probing policy from the prediction-gain reward (REINFORCE). Then all three
 are frozen; during policy learning every episode starts with ``probe_steps`` probing steps, hidden from the task
 policy, whose embedding is appended to every observation of the episode. Those probing steps are env transitions:
-``ProbeBudget`` stops learning when agent steps + probing steps reach the policy budget.
+``ProbeBudget`` charges them to the agent's budget, so that agent steps + probing steps fill the policy budget.
 """
 
 from __future__ import annotations
@@ -108,15 +108,33 @@ class EpObservation(VecEnvWrapper):
 
 
 class ProbeBudget(BaseCallback):
-    """Stops policy learning when agent steps plus probing steps reach the run's policy budget."""
+    """Charges probing steps to the agent's budget, so that agent steps plus probing steps fill it.
+
+    Before each rollout (PPO) or collection (SAC) is sized, the ``learn`` call's total shrinks by the probing
+    steps taken since the last charge. The agent then cuts its last rollout to what is left and learns from
+    every transition it collected (stopping from ``_on_step`` instead would make SB3 drop that rollout
+    untrained). Agent steps plus probing steps reach the call's budget and pass it by at most the probes
+    taken during its last rollout. Probes from before this callback was made are not charged: the trainer
+    deducts them from what it asks ``learn`` for.
+    """
 
     def __init__(self, counter: ProbeCounter) -> None:
         super().__init__()
         self.counter = counter
+        self.charged = counter.steps
+
+    def _charge(self) -> None:
+        self.model._total_timesteps -= self.counter.steps - self.charged
+        self.charged = self.counter.steps
+
+    def _on_training_start(self) -> None:
+        self._charge()  # the probes of the first reset, which SB3 runs before this
+
+    def _on_rollout_end(self) -> None:
+        self._charge()
 
     def _on_step(self) -> bool:
-        total = getattr(self.model, "_total_timesteps", 0)
-        return not total or self.model.num_timesteps + self.counter.steps < total
+        return True
 
 
 class Ep(Method):
