@@ -24,6 +24,7 @@ nav:
       - PPO-EP: methods/ep.md
       - Stacked: methods/stacked.md
       - No meta-learning: methods/none.md
+      - Oracle (task given): methods/oracle.md
   - API reference:
       - Overview: api/index.md
       - Interfaces: api/interfaces.md
