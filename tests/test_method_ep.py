@@ -15,6 +15,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from metazoo import plugins
 from metazoo.apps.testing import check_method, fake_vec_env, small_agent_config
 from metazoo.envs import make_vec_env, spec_of
+from metazoo.experiment import resolve
+from metazoo.train import Trainer
 
 SMALL = EpConfig(probe_hidden=[8], embedding_hidden=[16], model_hidden=[16], offline_steps=100,
                  probe_iterations=2, probe_batch=2, prediction_batch=8)
@@ -128,6 +130,28 @@ def test_probing_steps_fill_the_budget_and_ppo_learns_from_every_rollout_it_coll
     counter_before = counter.steps
     agent.learn(50, [_OneProbePerStep(counter), ProbeBudget(counter)])  # earlier probes are not charged again
     assert agent.num_timesteps - 128 + counter.steps - counter_before >= 50
+
+
+def test_a_resumed_run_charges_the_probes_before_its_checkpoint_once(tmp_path):
+    exp = resolve(method="ep", agent="ppo", family="pendulum", overrides=[
+        "experiment.total_steps=1500", "experiment.checkpoint_every=256", "experiment.eval_every=100000",
+        "experiment.eval_episodes=1", "agent.n_envs=2", "agent.n_steps=64", "agent.batch_size=32",
+        "agent.n_epochs=1", "agent.net_arch=[16]", "method.offline_steps=100", "method.probe_iterations=3",
+        "method.probe_batch=2", "method.model_hidden=[16]"])
+    trainer = Trainer.start(exp, tmp_path / "run")
+    trainer.pretrain()
+    trainer.agent = trainer._build_agent()
+    trainer.agent.learn(640, trainer.method.callbacks())
+    trainer.checkpoint()  # as if killed right after this checkpoint
+    trainer.run_dir.unlock()
+    before = trainer.method.counter.steps
+    results = Trainer.resume(tmp_path / "run").run()
+    steps = results["env_steps"]
+    budget, used = 1500 - steps["offline"], steps["policy"] + steps["method"]
+    assert steps["method"] > before > 0
+    # a rollout of 2 x 64 steps holds at most one episode start (10 probing steps) per env: the overshoot.
+    # A trainer that did not deduct the probes from before the checkpoint would pass the budget by them.
+    assert budget <= used < budget + 2 * 10 + 1
 
 
 @pytest.mark.parametrize(("agent", "family"), [("sac", "pendulum"), ("sac", "cartpole"), ("ppo", "pendulum"),
