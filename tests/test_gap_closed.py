@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
 
 import pytest
+from conftest import load_benchmark
 from scipy.stats import ttest_ind
 
 from metazoo.apps.report import Entry, gap_closed, gap_text, mark_gap_closed, markdown_table
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def entry(method: str, values: list[float], agent: str = "sac", regime: str = "test", preset: str = "cpu") -> Entry:
@@ -95,10 +93,7 @@ def test_markdown_table_shows_gap_and_p_after_each_column_with_an_oracle():
 
 
 def _paper_table():
-    spec = importlib.util.spec_from_file_location("paper_table", ROOT / "benchmarks" / "paper_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("paper_table")
 
 
 def _write_run(root: Path, method: str, seed: int, test: float) -> None:

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+from conftest import load_benchmark
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _make_ledger():
-    spec = importlib.util.spec_from_file_location("make_ledger", ROOT / "benchmarks" / "make_ledger.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("make_ledger")
 
 
 def test_results_ledger_is_what_its_template_and_the_committed_runs_give():
