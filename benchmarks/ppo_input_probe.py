@@ -99,13 +99,18 @@ def emerald_psi(seed: int, family: str = "pendulum", overrides: tuple[str, ...] 
     return embed, exp.method.latent_dim
 
 
+def standardised(embed: Embed, states: np.ndarray) -> Embed:
+    """``embed`` with each output coordinate shifted and scaled to mean 0 and std 1 on ``states``."""
+    x = embed(states)
+    x_mean, x_std = x.mean(0), x.std(0)
+    return lambda s: (embed(s) - x_mean) / x_std
+
+
 def standardised_projection(states: np.ndarray, a: np.ndarray, eps: float = 0.0) -> Embed:
     """s -> A s' with each output coordinate standardised, s' the state standardised per coordinate; every
     statistic is taken on ``states`` (``eps`` is added to the state's std, for coordinates that barely move)."""
     mean, std = states.mean(0), states.std(0) + eps
-    x = (states - mean) / std @ a
-    x_mean, x_std = x.mean(0), x.std(0)
-    return lambda s: ((s - mean) / std @ a - x_mean) / x_std
+    return standardised(lambda s: (s - mean) / std @ a, states)
 
 
 def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
@@ -126,9 +131,7 @@ def embedding(condition: str, seed: int, dim: int = 8) -> tuple[Embed, int]:
     if condition == "random-linear":
         return standardised_projection(states, a), dim
     if condition == "emerald-x-standardised":
-        x = psi(states)
-        x_mean, x_std = x.mean(0), x.std(0)
-        return (lambda s: (psi(s) - x_mean) / x_std), latent
+        return standardised(psi, states), latent
     if condition == "emerald-affine":
         coef = np.linalg.lstsq(np.c_[states, np.ones(len(states))], psi(states), rcond=None)[0].astype(np.float32)
         return (lambda s: np.c_[s, np.ones(len(s), dtype=np.float32)] @ coef), latent

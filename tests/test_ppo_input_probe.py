@@ -75,8 +75,8 @@ def test_emerald_x_standardised_is_psi_shifted_and_scaled_to_zero_mean_and_unit_
     assert dim == 8
     np.testing.assert_allclose(x(states).mean(0), 0, atol=1e-4)
     np.testing.assert_allclose(x(states).std(0), 1, atol=1e-3)
-    np.testing.assert_allclose(x(states), (np.tanh(states @ weights) - np.tanh(states @ weights).mean(0))
-                               / np.tanh(states @ weights).std(0), atol=1e-3)
+    bent = np.tanh(states @ weights)
+    np.testing.assert_allclose(x(states), (bent - bent.mean(0)) / bent.std(0), atol=1e-3)
 
 
 def test_upright_resolution_is_one_for_the_state_and_below_one_for_a_map_that_squeezes_upright(probe):
