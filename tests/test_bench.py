@@ -56,9 +56,12 @@ def test_parse_seeds():
     assert parse_seeds("3") == [0, 1, 2]
     assert parse_seeds("5,1,1") == [1, 5]
     assert parse_seeds("10-12") == [10, 11, 12]
+    assert parse_seeds("0,") == parse_seeds("0-0") == [0]
     for bad in ("x", "0", "3-1"):
         with pytest.raises(ConfigError):
             parse_seeds(bad)
+    with pytest.raises(ConfigError, match=r"--seeds 0,\).*--seeds 0-0"):  # seed 0 alone, asked as a count
+        parse_seeds("0")
 
 
 def test_grid_expands_aliases_and_leaves_out_incompatible_pairs():

@@ -74,7 +74,7 @@ class GridSettings:
 
 # --- the grid ---------------------------------------------------------------------------------
 def parse_seeds(text: str) -> list[int]:
-    """``8`` -> seeds 0..7; ``0,3,5`` -> those; ``10-13`` -> 10..13."""
+    """``8`` -> seeds 0..7; ``0,3,5`` -> those (``4,`` -> seed 4 alone); ``10-13`` -> 10..13."""
     try:
         if "," in text:
             seeds = [int(s) for s in text.split(",") if s.strip()]
@@ -82,7 +82,11 @@ def parse_seeds(text: str) -> list[int]:
             lo, hi = (int(s) for s in text.split("-", 1))
             seeds = list(range(lo, hi + 1))
         else:
-            seeds = list(range(int(text)))
+            count = int(text)
+            if count == 0:
+                raise ConfigError("--seeds 0 is a count of no seeds; for seed 0 alone pass a list "
+                                  "(--seeds 0,) or a range (--seeds 0-0)")
+            seeds = list(range(count))
     except ValueError:
         raise ConfigError(f"--seeds {text!r} is not a count (8), a list (0,3,5) or a range (10-13)") from None
     if not seeds or min(seeds) < 0:
