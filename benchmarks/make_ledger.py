@@ -6,6 +6,7 @@
 The template, ``benchmarks/ledger.md.in``, is the ledger's prose with directives on lines of their own:
 
 - ``@table ARGS``: what ``python benchmarks/paper_table.py ARGS`` prints (tables from run folders);
+- ``@curves ARGS``: what ``python benchmarks/curve_table.py ARGS`` prints (learning curves from run folders);
 - ``@ablation``: the output of ``python benchmarks/ablation_table.py``;
 - ``@include PATH``: a measurement saved by a benchmark script (``benchmarks/measurements/``).
 
@@ -23,7 +24,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-import paper_table  # noqa: E402 - the sibling script, imported once rather than run per table
+import curve_table  # noqa: E402 - the sibling scripts, imported once rather than run per table
+import paper_table  # noqa: E402
 
 TEMPLATE = ROOT / "benchmarks" / "ledger.md.in"
 LEDGER = ROOT / "docs" / "results.md"
@@ -39,8 +41,12 @@ def script_output(script: str, args: list[str]) -> str:
 
 def expand(line: str) -> str:
     directive, _, rest = line.partition(" ")
-    if directive == "@table":  # globs are expanded here, relative to the repository
+    if directive in ("@table", "@curves"):  # globs are expanded here, relative to the repository
         argv = [x for a in shlex.split(rest) for x in (sorted(glob.glob(a, root_dir=ROOT)) if "*" in a else [a])]
+        if directive == "@curves":
+            args = curve_table.parser().parse_args(argv)
+            return curve_table.table(curve_table.runs_in([str(ROOT / p) for p in args.paths]),
+                                     args.regimes.split(","))
         args = paper_table.parser().parse_args(argv)
         return paper_table.table([str(ROOT / p) for p in args.paths], args.families, args.regimes).strip()
     if directive == "@ablation":

@@ -27,3 +27,19 @@ def test_a_missing_measurement_is_a_one_line_error(tmp_path, monkeypatch):
     monkeypatch.setattr(ledger, "TEMPLATE", template)
     with pytest.raises(SystemExit, match="not-there.md, which does not exist"):
         ledger.build()
+
+
+def test_a_curve_table_lists_every_evaluation_of_a_run_and_ends_at_its_result():
+    import json
+
+    run = ROOT / "benchmarks" / "runs" / "none-sac-metaworld-ml1-door-open-cpu-s0"
+    evals = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    evals = [m for m in evals if m.get("phase") == "eval"]
+    final = json.loads((run / "results.json").read_text())
+    curves = load_benchmark("curve_table")
+    lines = curves.table(curves.runs_in([str(run)]), ["train", "test"]).splitlines()
+    assert lines[0] == "| env transitions (success, %) | SAC s0 train | SAC s0 test |"
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
+    steps = sorted({m["env_steps"] for m in evals} | {final["env_steps"]["total"]})
+    assert [int(r[0].replace(",", "")) for r in rows] == steps
+    assert rows[-1][1:] == [f"{100 * final['regimes'][g]['success']:.0f}" for g in ("train", "test")]
