@@ -32,7 +32,7 @@ def test_wiring_hypernetwork_policy_on_the_belief_and_varibad_buffer_for_sac():
     assert sac["algo_kwargs"]["replay_buffer_class"] is BeliefReplayBuffer
     assert ppo["policy_kwargs"] == {"state_dim": 3, "hyper_layers": [6],  # belief -> 25-d (here 6) embedding
                                     "features_extractor_class": BeliefNormalizer,
-                                    "features_extractor_kwargs": {"state_dim": 3}}
+                                    "features_extractor_kwargs": {"state_dim": 3, "task_aware": True}}
     assert sac["policy_kwargs"] == ppo["policy_kwargs"]
     kinds = [type(cb) for cb in method.callbacks()]
     assert VAECallback in kinds and BeliefStatsCallback in kinds
@@ -97,6 +97,28 @@ def test_stats_callback_updates_every_normaliser_of_a_sac_policy():
     beliefs = obs.reshape(40, -1)[:, 3:]
     for n in normalizers:
         assert np.allclose(n.belief_mean.numpy(), beliefs.sum(0) / (40 + 1e-4), atol=1e-4)
+
+
+@pytest.mark.parametrize("on_policy", [True, False])
+def test_the_task_blind_probe_gives_every_belief_the_same_policy_after_training_too(on_policy):
+    torch.manual_seed(2)
+    method = VIHN(SMALL.model_copy(update={"task_aware": False}), spec=SPEC)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(3 + 2 * SMALL.latent_dim,), dtype=np.float32)
+    kwargs = method.agent_kwargs(AgentInfo("ppo" if on_policy else "sac", on_policy, ("continuous",)))
+    policy_cls = HyperActorCriticPolicy if on_policy else HyperSACPolicy
+    policy = policy_cls(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8],
+                        **kwargs["policy_kwargs"])
+    with torch.no_grad():  # as after training: heads that do read the embedding
+        for p in policy.parameters():
+            p.add_(0.5 * torch.randn_like(p))
+    obs = torch.randn(2, 3 + 2 * SMALL.latent_dim)
+    obs[1, :3] = obs[0, :3]
+    actions = policy._predict(obs, deterministic=True)
+    assert torch.equal(actions[0], actions[1])
+    aware = VIHN(SMALL, spec=SPEC).agent_kwargs(AgentInfo("ppo", True, ("continuous",)))
+    seen = policy_cls(obs_space, gym.spaces.Box(-1, 1, (1,)), lambda _: 1e-3, net_arch=[8], **aware["policy_kwargs"])
+    seen.load_state_dict(policy.state_dict())
+    assert not torch.equal(*seen._predict(obs, deterministic=True))  # the same weights, reading the belief
 
 
 @pytest.mark.parametrize("agent", ["ppo", "sac"])

@@ -15,3 +15,6 @@ class VIHNConfig(VariBADConfig):
                                 "policy_latent_embedding_dim).")
     hyper_layers: list[int] = Field([], description="Further hidden layers of the hypernetwork "
                                     "(hypernet_layers=[] in the original).")
+    task_aware: bool = Field(True, description="False: the hypernetwork reads zeros instead of the belief (the VAE "
+                             "still trains), so the policy is a generated but task-blind network; a probe of what "
+                             "the belief adds, not part of VI-HN.")

@@ -28,7 +28,8 @@ class VIHN(VariBAD):
                                                                   *self.config.hyper_layers])
         kwargs.setdefault("algo_kwargs", {}).update(hyper["algo_kwargs"])
         kwargs["policy_kwargs"] = {**hyper["policy_kwargs"], "features_extractor_class": BeliefNormalizer,
-                                   "features_extractor_kwargs": {"state_dim": self.spec.obs_dim}}
+                                   "features_extractor_kwargs": {"state_dim": self.spec.obs_dim,
+                                                                 "task_aware": self.config.task_aware}}
         return kwargs
 
     def callbacks(self) -> list[BaseCallback]:

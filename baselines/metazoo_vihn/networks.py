@@ -19,11 +19,16 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 class BeliefNormalizer(BaseFeaturesExtractor):
     """``[s | belief]`` -> ``[s | (belief - mean) / sqrt(var + 1e-8)]``; the statistics are buffers (saved with
-    the policy) that only ``update`` changes, so every forward pass of a batch uses the same ones."""
+    the policy) that only ``update`` changes, so every forward pass of a batch uses the same ones.
 
-    def __init__(self, observation_space: gym.spaces.Box, *, state_dim: int) -> None:
+    ``task_aware=False`` (VI-HN's ``task_aware`` probe) gives ``[s | 0]``: the hypernetwork then generates one
+    network for every belief.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Box, *, state_dim: int, task_aware: bool = True) -> None:
         super().__init__(observation_space, features_dim=int(np.prod(observation_space.shape)))
         self.state_dim = state_dim
+        self.task_aware = task_aware
         start = RunningMeanStd(shape=(self.features_dim - state_dim,))
         self.register_buffer("belief_mean", torch.as_tensor(start.mean, dtype=torch.float32))
         self.register_buffer("belief_var", torch.as_tensor(start.var, dtype=torch.float32))
@@ -42,6 +47,8 @@ class BeliefNormalizer(BaseFeaturesExtractor):
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         state, belief = observations[:, : self.state_dim], observations[:, self.state_dim:]
+        if not self.task_aware:
+            return torch.cat([state, torch.zeros_like(belief)], dim=1)
         return torch.cat([state, (belief - self.belief_mean) / torch.sqrt(self.belief_var + 1e-8)], dim=1)
 
 
