@@ -187,3 +187,23 @@ def test_scripted_reference_refuses_a_family_without_success(capsys):
     assert main(["--family", "pendulum"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "metaworld-*" in err
+
+
+def test_the_stage_probe_tells_an_opened_door_from_a_hand_that_never_pulls(metaworld):
+    from metazoo_metaworld.reference import STAGES, ScriptedPolicyAgent, scripted_policy, stages
+
+    class StandStill:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((len(obs), 4), dtype=np.float32), state
+
+    family = sampler("metaworld-ml1-door-open", horizon=200)
+    none = plugins.registry().get("method", "none")
+    method = none(none.config_model(), spec=spec_of(family, "continuous"))
+    opened = stages(lambda name: ScriptedPolicyAgent(scripted_policy(name)), method, family, episodes=2)
+    still = stages(lambda _: StandStill(), method, family, episodes=2)
+    assert list(opened) == list(still) == ["train", "test"]
+    for regime in opened:
+        assert set(opened[regime]) == {"success", *STAGES}
+        assert opened[regime]["in place"] > 0.9 and opened[regime]["reach"] > 0.9
+        assert still[regime]["success"] == 0.0 and still[regime]["in place"] < 0.1
+        assert still[regime]["reach"] < opened[regime]["reach"]
