@@ -46,7 +46,7 @@ def expand(line: str) -> str:
         if directive == "@curves":
             args = curve_table.parser().parse_args(argv)
             return curve_table.table(curve_table.runs_in([str(ROOT / p) for p in args.paths]),
-                                     args.regimes.split(","))
+                                     args.regimes.split(","), args.returns)
         args = paper_table.parser().parse_args(argv)
         return paper_table.table([str(ROOT / p) for p in args.paths], args.families, args.regimes).strip()
     if directive == "@ablation":

@@ -43,3 +43,6 @@ def test_a_curve_table_lists_every_evaluation_of_a_run_and_ends_at_its_result():
     steps = sorted({m["env_steps"] for m in evals} | {final["env_steps"]["total"]})
     assert [int(r[0].replace(",", "")) for r in rows] == steps
     assert rows[-1][1:] == [f"{100 * final['regimes'][g]['success']:.0f}" for g in ("train", "test")]
+    returns = curves.table(curves.runs_in([str(run)]), ["train"], returns=True).splitlines()
+    assert returns[0] == "| env transitions | SAC s0 train |"
+    assert returns[-1] == f"| {final['env_steps']['total']:,} | {final['regimes']['train']['mean']:.1f} |"

@@ -466,12 +466,14 @@ def _family_rows(runs: Sequence[Run], family: str) -> dict[tuple, list[Run]]:
     return dict(sorted(rows.items(), key=lambda kv: (kv[0][0], kv[0][1] != PLAIN_METHOD, kv[0][1])))
 
 
-def learning_curve(run: Run, regime: str) -> dict[int, float]:
-    """Env steps (offline included) -> regime score at each evaluation, the final one last."""
-    key = f"{regime}/success" if run.metric == "success" else f"{regime}/mean"
+def learning_curve(run: Run, regime: str, metric: str | None = None) -> dict[int, float]:
+    """Env steps (offline included) -> regime score at each evaluation, the final one last; ``metric``
+    ``return`` gives the mean return of a family scored by success."""
+    metric = metric or run.metric
+    key = f"{regime}/success" if metric == "success" else f"{regime}/mean"
     points = {int(m["env_steps"]): float(m[key]) for m in RunDir(run.path).metrics()
               if m.get("phase") == "eval" and key in m}
-    points[int(run.results["env_steps"]["total"])] = score(run.results["regimes"][regime], run.metric)
+    points[int(run.results["env_steps"]["total"])] = score(run.results["regimes"][regime], metric)
     return dict(sorted(points.items()))
 
 
