@@ -121,6 +121,31 @@ def test_the_task_blind_probe_gives_every_belief_the_same_policy_after_training_
     assert not torch.equal(*seen._predict(obs, deterministic=True))  # the same weights, reading the belief
 
 
+def test_the_clock_probe_gives_the_policy_the_step_in_the_trial_while_the_vae_still_sees_the_trial():
+    from metazoo import plugins
+    from metazoo.envs import make_vec_env, spec_of
+    from metazoo.errors import ConfigError
+
+    cls = plugins.registry().get("task_sampler", "pendulum")
+    sampler = cls(cls.config_model())
+    spec = spec_of(sampler, "continuous")
+    method = VIHN(SMALL.model_copy(update={"task_aware": False, "blind_input": "clock", "episodes_per_trial": 2}),
+                  spec=spec)
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=1, action_kind="continuous",
+                                        episodes_per_trial=2, seed=0), training=True)
+    trial = 2 * sampler.horizon
+    obs = venv.reset()
+    assert np.all(obs[0, 3:] == 0.0)
+    for t in range(trial + 3):
+        obs, _, _, _ = venv.step(np.zeros((1, 1), dtype=np.float32))
+        assert np.allclose(obs[0, 3:], ((t + 1) % trial) / trial)  # back to 0 at the next trial
+    assert len(method.store) == 1  # the finished trial went to the VAE's buffer, as without the probe
+    ppo = method.agent_kwargs(AgentInfo("ppo", True, ("continuous",)))
+    assert ppo["policy_kwargs"]["features_extractor_kwargs"]["task_aware"]  # the clock columns are read
+    with pytest.raises(ConfigError, match="PPO only"):
+        method.agent_kwargs(AgentInfo("sac", False, ("continuous",)))
+
+
 @pytest.mark.parametrize("agent", ["ppo", "sac"])
 def test_method_contract(agent):
     check_method(VIHN, SMALL, agent=agent, steps=48)

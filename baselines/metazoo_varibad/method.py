@@ -125,9 +125,16 @@ class BeliefObservation(HistoryVecEnv):
         super().__init__(venv, spec, length=1, reset_on="trial", observation_space=space)
         self.history = BeliefHistory(venv.num_envs, spec, encoder, store)
 
+    #: A trial length here makes the observation carry the clock, steps / clock, in every belief coordinate
+    #: instead of the belief (VI-HN's ``blind_input=clock`` probe); the VAE trains as usual.
+    clock: int | None = None
+
     def observe(self, obs: np.ndarray) -> np.ndarray:
         states = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
-        return np.concatenate([states, self.history.beliefs()], axis=1).astype(np.float32)
+        beliefs = self.history.beliefs()
+        if self.clock:
+            beliefs = np.repeat((self.history.steps / self.clock)[:, None], beliefs.shape[1], axis=1)
+        return np.concatenate([states, beliefs], axis=1).astype(np.float32)
 
     def step_wait(self):
         obs, rewards, dones, infos = super().step_wait()

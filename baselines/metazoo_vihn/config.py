@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from metazoo_varibad.config import VariBADConfig
 from pydantic import Field
 
@@ -18,3 +20,7 @@ class VIHNConfig(VariBADConfig):
     task_aware: bool = Field(True, description="False: the hypernetwork reads zeros instead of the belief (the VAE "
                              "still trains), so the policy is a generated but task-blind network; a probe of what "
                              "the belief adds, not part of VI-HN.")
+    blind_input: Literal["zeros", "clock"] = Field(
+        "zeros", description="What the hypernetwork reads instead of the belief when task_aware is false: zeros, "
+        "or the clock (the step in the trial over the trial's length, in every belief coordinate, standardised "
+        "like the belief; PPO only), which is the part of the belief that is the same for every task.")

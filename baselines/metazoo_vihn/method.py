@@ -9,7 +9,9 @@ from typing import Any
 from metazoo_rnnhn.networks import hyper_kwargs
 from metazoo_varibad.method import VariBAD
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
 
+from metazoo.errors import ConfigError
 from metazoo.interfaces import AgentInfo
 from metazoo_vihn.config import VIHNConfig
 from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
@@ -27,10 +29,25 @@ class VIHN(VariBAD):
         hyper = hyper_kwargs(agent.on_policy, self.spec.obs_dim, [self.config.task_embed_dim,
                                                                   *self.config.hyper_layers])
         kwargs.setdefault("algo_kwargs", {}).update(hyper["algo_kwargs"])
+        if self.clock_input and not agent.on_policy:
+            raise ConfigError("method.blind_input=clock works with PPO only (SAC's replay buffer re-encodes "
+                              "the beliefs it stores); use --agent ppo or method.blind_input=zeros")
+        reads_column = self.config.task_aware or self.clock_input
         kwargs["policy_kwargs"] = {**hyper["policy_kwargs"], "features_extractor_class": BeliefNormalizer,
                                    "features_extractor_kwargs": {"state_dim": self.spec.obs_dim,
-                                                                 "task_aware": self.config.task_aware}}
+                                                                 "task_aware": reads_column}}
         return kwargs
+
+    @property
+    def clock_input(self) -> bool:
+        """Whether the policy's belief columns hold the trial's clock (the ``blind_input=clock`` probe)."""
+        return not self.config.task_aware and self.config.blind_input == "clock"
+
+    def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
+        wrapped = super().wrap_env(venv, training=training)
+        if self.clock_input:
+            wrapped.clock = self.trial_length
+        return wrapped
 
     def callbacks(self) -> list[BaseCallback]:
         return [*super().callbacks(), BeliefStatsCallback(self.spec.obs_dim)]
