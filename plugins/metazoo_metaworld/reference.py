@@ -99,18 +99,31 @@ class StageWatch(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
+class StageWatches:
+    """The ``watch`` of ``evaluate_distribution``: a ``StageWatch`` on each vector env it is given, all kept."""
+
+    def __init__(self) -> None:
+        self.watches: list[StageWatch] = []
+
+    def __call__(self, venv: VecEnv) -> VecEnv:
+        self.watches.append(StageWatch(venv))
+        return self.watches[-1]
+
+    def episodes(self) -> list[dict[str, float]]:
+        return [e for w in self.watches for e in w.episodes]
+
+
 def stages(agent_for: Callable[[str], Any], method: Any, sampler: TaskSampler, episodes: int,
            seed: int = 0) -> dict[str, dict[str, float]]:
     """Regime -> success rate and the mean stage values (``STAGES``) over every env class; ``agent_for``
     gives the agent of an env class (by name)."""
     out: dict[str, dict[str, float]] = {}
     for r, (regime, dists) in enumerate(sampler.task_sets().items()):
-        watches: list[StageWatch] = []
+        watches = StageWatches()
         results = [evaluate_distribution(agent_for(dist.name), method, sampler, dist, action_kind="continuous",
-                                         episodes=episodes, seed=distribution_seed(seed, r, i),
-                                         watch=lambda venv, kept=watches: kept.append(StageWatch(venv)) or kept[-1])
+                                         episodes=episodes, seed=distribution_seed(seed, r, i), watch=watches)
                    for i, dist in enumerate(dists)]
-        recorded = [e for w in watches for e in w.episodes]
+        recorded = watches.episodes()
         out[regime] = {"success": float(np.mean([x["success"] for x in results])),
                        **{name: float(np.mean([e[name] for e in recorded if name in e])) for name in STAGES}}
     return out
