@@ -71,7 +71,8 @@ def scripted_success(sampler: TaskSampler, episodes: int, seed: int = 0) -> dict
 
 
 #: Meta-World's reward terms that ``StageWatch`` follows, and how an episode's value of each is taken.
-STAGES = {"reach": ("near_object", "max"), "grasp": ("grasp_success", "mean"), "in place": ("in_place_reward", "max")}
+STAGES: dict[str, tuple[str, Callable[[list[float]], Any]]] = {
+    "reach": ("near_object", np.max), "grasp": ("grasp_success", np.mean), "in place": ("in_place_reward", np.max)}
 
 
 class StageWatch(VecEnvWrapper):
@@ -93,8 +94,7 @@ class StageWatch(VecEnvWrapper):
                 if key in info:
                     self._open[i].setdefault(name, []).append(float(info[key]))
             if dones[i]:
-                self.episodes.append({name: float(getattr(np, how)(values))
-                                      for name, values in self._open[i].items() for how in [STAGES[name][1]]})
+                self.episodes.append({name: float(STAGES[name][1](values)) for name, values in self._open[i].items()})
                 self._open[i] = {}
         return obs, rewards, dones, infos
 
