@@ -71,7 +71,8 @@ class Registry:
         valid = ", ".join(sorted(table)) or "none registered"
         close = difflib.get_close_matches(name, list(table), n=1, cutoff=0.5)
         hint = f"did you mean {close[0]!r}? " if close else ""
-        raise RegistryError(f"unknown {label} {name!r}; {hint}valid {label}s: {valid}")
+        plural = "families" if label == "family" else f"{label}s"
+        raise RegistryError(f"unknown {label} {name!r}; {hint}valid {plural}: {valid}")
 
     def get(self, kind: str, name: str) -> Any:
         return self.entry(kind, name).obj

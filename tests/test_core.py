@@ -89,6 +89,8 @@ def test_wrong_type_says_what_to_inherit_from():
 def test_unknown_name_lists_valid_ones_and_the_closest():
     with pytest.raises(RegistryError, match=r"unknown method 'emerlad'; did you mean 'emerald'\? valid methods:"):
         plugins.registry().get("method", "emerlad")
+    with pytest.raises(RegistryError, match=r"unknown family 'pendulm'; did you mean 'pendulum'\? valid families:"):
+        plugins.registry().get("task_sampler", "pendulm")
 
 
 def test_config_errors_are_located():
