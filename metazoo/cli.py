@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from metazoo import plugins
+from metazoo import __version__, plugins
 from metazoo.config import SECTIONS, to_yaml
 from metazoo.errors import MetazooError
 from metazoo.experiment import Experiment, add_experiment_arguments, resolve
@@ -148,6 +148,7 @@ def _add_core_commands(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="metazoo", description="Meta-RL methods, agents and task families.")
+    parser.add_argument("--version", action="version", version=f"metazoo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train a method on a task family and evaluate it on unseen tasks")
@@ -203,7 +204,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            command = " ".join(filter(None, (args.command, getattr(args, "config_command", None))))
+            raise MetazooError(f"unrecognized arguments: {' '.join(extra)}; see `metazoo {command} --help`")
         return int(args.func(args) or 0)
     except MetazooError as exc:
         print(f"metazoo: error: {exc}", file=sys.stderr)

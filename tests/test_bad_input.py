@@ -20,6 +20,7 @@ import pytest
 import yaml
 from conftest import run_cli
 
+import metazoo
 from metazoo.cli import main
 from metazoo.rundir import CHECKPOINTS, LATEST
 
@@ -296,9 +297,20 @@ def test_a_usage_error_is_one_line_in_the_real_command():
 
 @pytest.mark.parametrize(("args", "expected"), [([], "the following arguments are required: command"),
                                                 (["frobnicate"], "invalid choice: 'frobnicate'"),
-                                                (["config"], "required: config_command")])
+                                                (["config"], "required: config_command"),
+                                                (["tune", "--trials", "3"],
+                                                 "unrecognized arguments: --trials 3; see `metazoo tune --help`"),
+                                                (["config", "show", "--bogus"],
+                                                 "see `metazoo config show --help`")])
 def test_usage_errors_are_one_line(capsys, args, expected):
     one_line_error(capsys, args, expected)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"metazoo {metazoo.__version__}"
 
 
 def test_config_show_validates_like_train(capsys):

@@ -62,6 +62,8 @@ def test_parse_seeds():
             parse_seeds(bad)
     with pytest.raises(ConfigError, match=r"--seeds 0,\).*--seeds 0-0"):  # seed 0 alone, asked as a count
         parse_seeds("0")
+    with pytest.raises(ConfigError, match=r"high to low.*--seeds 1-3"):
+        parse_seeds("3-1")
 
 
 def test_grid_expands_aliases_and_leaves_out_incompatible_pairs():

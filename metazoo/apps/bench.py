@@ -80,6 +80,9 @@ def parse_seeds(text: str) -> list[int]:
             seeds = [int(s) for s in text.split(",") if s.strip()]
         elif "-" in text.strip("-"):
             lo, hi = (int(s) for s in text.split("-", 1))
+            if lo > hi:
+                raise ConfigError(f"--seeds {text!r} is a range from high to low; write it low-high, "
+                                  f"e.g. --seeds {hi}-{lo}")
             seeds = list(range(lo, hi + 1))
         else:
             count = int(text)
