@@ -14,10 +14,12 @@ Welch p < 0.05), and its Welch p against plain.
 from __future__ import annotations
 
 import argparse
+import statistics
 
 from metazoo.apps.report import (
     ORACLE_METHOD,
     Entry,
+    Run,
     collect,
     gap_cells,
     load_runs,
@@ -79,7 +81,20 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("paths", nargs="+")
     p.add_argument("--families", default="pendulum,cartpole")
     p.add_argument("--regimes", default="moderate,extreme")
+    p.add_argument("--times", action="store_true",
+                   help="add each row's CPU and wall minutes per run (mean over its seeds, from results.json)")
     return p
+
+
+def run_minutes(runs: list[Run]) -> dict[tuple[str, str, str], tuple[float, float]]:
+    """(family, agent, method) -> mean CPU and wall minutes per run, over the runs that record both."""
+    spent: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    for run in runs:
+        cpu, wall = run.results.get("cpu_time_s"), run.results.get("wall_time_s")
+        if cpu is not None and wall is not None:
+            agent, method, _ = run.row
+            spent.setdefault((run.family, agent, method), []).append((cpu / 60.0, wall / 60.0))
+    return {key: (statistics.fmean(c for c, _ in v), statistics.fmean(w for _, w in v)) for key, v in spent.items()}
 
 
 def _cells(entry: Entry | None, scale: float, gapped: bool) -> list[str]:
@@ -95,10 +110,13 @@ def with_variants(present: set[str]) -> list[str]:
     return [m for base in ORDER for m in [base, *sorted(v for v in present if v.startswith(f"{base} ["))]]
 
 
-def table(paths: list[str], families: str, regimes: str) -> str:
-    """The Markdown tables, one per family with runs in ``paths``, beside the paper's numbers."""
+def table(paths: list[str], families: str, regimes: str, times: bool = False) -> str:
+    """The Markdown tables, one per family with runs in ``paths``, beside the paper's numbers; with ``times``,
+    each row's CPU and wall minutes per run."""
     columns = regimes.split(",")
-    found = collect(load_runs(paths))
+    runs = load_runs(paths)
+    minutes = run_minutes(runs) if times else {}
+    found = collect(runs)
     mark_gap_closed(found)
     entries = {(e.family, e.regime, e.agent, e.method): e for e in found}
     lines: list[str] = []
@@ -109,6 +127,7 @@ def table(paths: list[str], families: str, regimes: str) -> str:
         heads = [h for r in columns for h in ([f"{r} (metazoo, cpu)"]
                                               + ([f"{r} gap closed", f"{r} p vs plain"] if gapped else []))]
         lines += ["", f"### {family}", ""]
+        heads += ["CPU min / run", "wall min / run"] if times else []
         lines.append("| method | " + " | ".join(heads) + " | seeds | paper |")
         lines.append("|---" * (len(heads) + 3) + "|")
         present = {key[3] for key in entries if key[0] == family}
@@ -121,6 +140,9 @@ def table(paths: list[str], families: str, regimes: str) -> str:
                 name = agent.upper() if method == "none" else f"{method} ({agent.upper()})"
                 scale = 100.0 if family.startswith("metaworld") else 1.0  # success rates in %, as the paper
                 shown = [x for c in cells for x in _cells(c, scale, gapped)]
+                if times:
+                    spent = minutes.get((family, agent, method))
+                    shown += [f"{spent[0]:.0f}", f"{spent[1]:.0f}"] if spent else ["", ""]
                 seeds = max(c.n for c in cells if c)
                 ref = " / ".join(f"{v:.1f}" for v in paper) if paper else "—"
                 lines.append(f"| {name} | " + " | ".join(shown) + f" | {seeds} | {ref} |")
@@ -129,7 +151,7 @@ def table(paths: list[str], families: str, regimes: str) -> str:
 
 def main() -> None:
     args = parser().parse_args()
-    print(table(args.paths, args.families, args.regimes))
+    print(table(args.paths, args.families, args.regimes, args.times))
 
 
 if __name__ == "__main__":

@@ -96,14 +96,25 @@ def _paper_table():
     return load_benchmark("paper_table")
 
 
-def _write_run(root: Path, method: str, seed: int, test: float) -> None:
+def _write_run(root: Path, method: str, seed: int, test: float, **times: float) -> None:
     path = root / f"{method}-s{seed}"
     path.mkdir(parents=True)
     regime = {"mean": test, "std": 0.0, "envs": {"test": {"mean": test}}}
     (path / "results.json").write_text(json.dumps({
         "method": method, "agent": "sac", "family": "point-goal", "preset": "cpu", "seed": seed,
         "metric": "return", "env_steps": {"total": 100, "policy": 100, "offline": 0},
-        "regimes": {"train": regime, "test": regime}}))
+        "regimes": {"train": regime, "test": regime}, **times}))
+
+
+def test_paper_table_times_are_each_rows_mean_minutes_per_run(tmp_path):
+    _write_run(tmp_path, "none", 0, -15.0, cpu_time_s=600.0, wall_time_s=900.0)
+    _write_run(tmp_path, "none", 1, -13.0, cpu_time_s=1800.0, wall_time_s=2100.0)
+    _write_run(tmp_path, "pearl", 0, -10.0)  # an older results file without its times: blank cells
+    text = _paper_table().table([str(tmp_path)], "point-goal", "test", times=True)
+    assert "| method | test (metazoo, cpu) | CPU min / run | wall min / run | seeds | paper |" in text
+    assert "| SAC | -14.0 ± 1.4 | 20 | 25 | 2 |" in text
+    assert "| pearl (SAC) | -10.0 |  |  | 1 |" in text
+    assert "min / run" not in _paper_table().table([str(tmp_path)], "point-goal", "test")
 
 
 def test_paper_table_adds_gap_columns_only_for_families_with_an_oracle(tmp_path):
