@@ -48,7 +48,8 @@ def expand(line: str) -> str:
             return curve_table.table(curve_table.runs_in([str(ROOT / p) for p in args.paths]),
                                      args.regimes.split(","), args.returns)
         args = paper_table.parser().parse_args(argv)
-        return paper_table.table([str(ROOT / p) for p in args.paths], args.families, args.regimes).strip()
+        return paper_table.table([str(ROOT / p) for p in args.paths], args.families, args.regimes,
+                                 args.times).strip()
     if directive == "@ablation":
         return script_output("ablation_table.py", [])
     if directive == "@include":
