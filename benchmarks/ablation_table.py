@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import argparse
 import glob
 import json
 from pathlib import Path
@@ -21,6 +22,7 @@ GROUPS = {
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # no options; --help says what it is
     print("| Pendulum, CPU preset | train | moderate | extreme | seeds |\n|---|---|---|---|---|")
     for name, pattern in GROUPS.items():
         runs = [json.loads(Path(f, "results.json").read_text()) for f in sorted(glob.glob(pattern))

@@ -11,7 +11,7 @@ that data, on the whole state space, and on its upright part (cos theta > 0.7, w
 
 from __future__ import annotations
 
-import sys
+import argparse
 
 import numpy as np
 import torch
@@ -51,5 +51,7 @@ def probe(run: str, samples: int = 4000) -> str:
 
 
 if __name__ == "__main__":
-    for path in sys.argv[1:]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", metavar="RUN", help="EMERALD run folders on Pendulum, with checkpoints")
+    for path in parser.parse_args().runs:
         print(probe(path))
