@@ -431,3 +431,51 @@ def test_sac_buffer_pickled_without_stored_beliefs_gets_them_at_its_first_batch(
     pos, env = np.arange(60), np.ones(60, dtype=np.int64)
     for got, want in zip(old.beliefs(pos, env), buffer.beliefs(pos, env), strict=True):
         assert np.allclose(got, want, atol=1e-5) and np.abs(got).sum() > 0
+
+
+@pytest.mark.parametrize("agent_name", ["ppo", "sac"])
+def test_the_standardised_policy_input_reads_the_belief_by_the_running_statistics_of_the_beliefs_acted_on(
+        pendulum, agent_name):
+    """``policy_input=standardised`` (the original's norm_latent_for_policy): every features extractor of the
+    policy standardises the belief columns by statistics folded in once per rollout from the observations the
+    agent acted on; the default leaves them raw."""
+    from metazoo_varibad.normalise import BeliefNormalizer, BeliefStatsCallback
+
+    sampler, spec = pendulum
+    raw = VariBAD(SMALL, spec=spec, seed=0)
+    info = AgentInfo(agent_name, agent_name == "ppo", ("continuous",))
+    assert "policy_kwargs" not in raw.agent_kwargs(info) and len(raw.callbacks()) == 1
+    torch.manual_seed(7)
+    method = VariBAD(SMALL.model_copy(update={"policy_input": "standardised"}), spec=spec, seed=0)
+    callbacks = method.callbacks()
+    assert [type(cb) for cb in callbacks].count(BeliefStatsCallback) == 1
+    venv = method.wrap_env(make_vec_env(sampler, sampler.task_sets()["train"], n_envs=2, action_kind="continuous",
+                                        episodes_per_trial=2, seed=4), training=True)
+    agent_cls = plugins.registry().get("agent", agent_name)
+    small = {"ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 1}, "sac": {"learning_starts": 50,
+                                                                              "batch_size": 16, "buffer_size": 1000}}
+    config = agent_cls.config_model(net_arch=[8], **small[agent_name])
+    agent = agent_cls(config, venv, seed=0, **method.agent_kwargs(info))
+    seen: list[np.ndarray] = []
+    original_step = venv.step_wait
+
+    def recording_step():
+        result = original_step()
+        seen.append(np.asarray(result[0])[:, spec.obs_dim:].copy())
+        return result
+
+    venv.step_wait = recording_step
+    agent.learn(256, callbacks)
+    normalisers = [m for m in agent.model.policy.modules() if isinstance(m, BeliefNormalizer)]
+    assert len(normalisers) == (1 if agent_name == "ppo" else 3)  # PPO: shared by policy and value; SAC: actor,
+    # critic, critic target
+    beliefs = np.concatenate(seen)
+    assert round(float(normalisers[0].belief_count)) == len(beliefs) == 256  # every step acted on, folded in once
+    for n in normalisers:
+        assert np.allclose(n.belief_mean.numpy(), beliefs.mean(0), atol=1e-4)
+    obs = torch.as_tensor(venv.current_observations(), dtype=torch.float32)
+    n = normalisers[0]
+    features = n(obs)
+    expected = (obs[:, spec.obs_dim:] - n.belief_mean) / torch.sqrt(n.belief_var + 1e-8)
+    assert torch.equal(features[:, : spec.obs_dim], obs[:, : spec.obs_dim])
+    assert torch.allclose(features[:, spec.obs_dim:], expected)

@@ -11,9 +11,9 @@ import torch
 from conftest import run_smoke
 from metazoo_rnnhn.networks import HyperActorCriticPolicy, HyperSACPolicy
 from metazoo_varibad.method import BeliefReplayBuffer, VAECallback
+from metazoo_varibad.normalise import BeliefNormalizer, BeliefStatsCallback
 from metazoo_vihn.config import VIHNConfig
 from metazoo_vihn.method import VIHN
-from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
 from metazoo.apps.testing import check_method
 from metazoo.interfaces import AgentInfo, EnvSpec
@@ -35,7 +35,7 @@ def test_wiring_hypernetwork_policy_on_the_belief_and_varibad_buffer_for_sac():
                                     "features_extractor_kwargs": {"state_dim": 3, "task_aware": True}}
     assert sac["policy_kwargs"] == ppo["policy_kwargs"]
     kinds = [type(cb) for cb in method.callbacks()]
-    assert VAECallback in kinds and BeliefStatsCallback in kinds
+    assert kinds.count(VAECallback) == 1 and kinds.count(BeliefStatsCallback) == 1  # statistics folded in once
 
 
 def _policy(on_policy: bool):

@@ -13,7 +13,7 @@ SB3 wiring (the smallest overrides that put a generated network where SB3 has an
   output) and ``HyperCritic`` (each Q network generated, on [s, a]).
 
 Features are ``[s (state_dim) | task embedding]``: the state and the normalised VariBAD belief for VI-HN
-(``metazoo_vihn.networks.BeliefNormalizer``), or the output of ``RecurrentTaskEncoder`` for RNN-HN.
+(``metazoo_varibad.normalise.BeliefNormalizer``), or the output of ``RecurrentTaskEncoder`` for RNN-HN.
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from metazoo.config import ComponentConfig
@@ -38,3 +40,7 @@ class VariBADConfig(ComponentConfig):
                               "policy update of 16 x 200-800 frames; more often here, budgets being smaller).")
     updates: int = Field(1, gt=0, description="VAE gradient steps per call (num_vae_updates: 1 on the MuJoCo "
                          "tasks, 3-5 elsewhere); the run's total goes into results.json (method_summary.vae_updates).")
+    policy_input: Literal["raw", "standardised"] = Field(
+        "raw", description="What the policy reads besides the state: the belief [mean, logvar] as the encoder gives "
+        "it ('raw'), or standardised by running statistics of the beliefs it acts on ('standardised', the "
+        "original's norm_latent_for_policy=True, without its tanh embedding layer).")

@@ -35,6 +35,7 @@ from metazoo.interfaces import AgentInfo, EnvSpec, Method
 from metazoo.sequences import WindowLayout, WindowReplayBuffer
 from metazoo_varibad.config import VariBADConfig
 from metazoo_varibad.networks import BeliefEncoder, VariBADVAE
+from metazoo_varibad.normalise import BeliefNormalizer, BeliefStatsCallback
 
 
 class TrialStore:
@@ -309,14 +310,20 @@ class VariBAD(Method):
         return wrapped
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
+        kwargs: dict[str, dict[str, Any]] = {}
+        if self.config.policy_input == "standardised":
+            kwargs["policy_kwargs"] = {"features_extractor_class": BeliefNormalizer,
+                                       "features_extractor_kwargs": {"state_dim": self.spec.obs_dim}}
         if agent.on_policy:  # PPO keeps the beliefs seen when acting: detached, as in the original
-            return {}
+            return kwargs
         layout = WindowLayout.of(self.spec, self.trial_length)
-        return {"algo_kwargs": {"replay_buffer_class": BeliefReplayBuffer,
-                                "replay_buffer_kwargs": {"layout": layout,
-                                                         "latent_dim": self.config.latent_dim}}}
+        kwargs["algo_kwargs"] = {"replay_buffer_class": BeliefReplayBuffer,
+                                 "replay_buffer_kwargs": {"layout": layout, "latent_dim": self.config.latent_dim}}
+        return kwargs
 
     def callbacks(self) -> list[BaseCallback]:
+        if self.config.policy_input == "standardised":
+            return [VAECallback(self), BeliefStatsCallback(self.spec.obs_dim)]
         return [VAECallback(self)]
 
     def train_vae(self) -> dict[str, float]:

@@ -20,6 +20,9 @@ class VIHNConfig(VariBADConfig):
     task_aware: bool = Field(True, description="False: the hypernetwork reads zeros instead of the belief (the VAE "
                              "still trains), so the policy is a generated but task-blind network; a probe of what "
                              "the belief adds, not part of VI-HN.")
+    policy_input: Literal["standardised"] = Field(
+        "standardised", description="VI-HN always standardises the belief by running statistics (the original's "
+        "norm_latent_for_policy=True).")
     blind_input: Literal["zeros", "clock"] = Field(
         "zeros", description="What the hypernetwork reads instead of the belief when task_aware is false: zeros, "
         "or the clock (the step in the trial over the trial's length, in every belief coordinate, standardised "

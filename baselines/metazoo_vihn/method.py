@@ -8,13 +8,12 @@ from typing import Any
 
 from metazoo_rnnhn.networks import hyper_kwargs
 from metazoo_varibad.method import VariBAD
-from stable_baselines3.common.callbacks import BaseCallback
+from metazoo_varibad.normalise import BeliefNormalizer
 from stable_baselines3.common.vec_env import VecEnv
 
 from metazoo.errors import ConfigError
 from metazoo.interfaces import AgentInfo
 from metazoo_vihn.config import VIHNConfig
-from metazoo_vihn.networks import BeliefNormalizer, BeliefStatsCallback
 
 
 class VIHN(VariBAD):
@@ -48,6 +47,3 @@ class VIHN(VariBAD):
         if self.clock_input:
             wrapped.clock = self.trial_length
         return wrapped
-
-    def callbacks(self) -> list[BaseCallback]:
-        return [*super().callbacks(), BeliefStatsCallback(self.spec.obs_dim)]

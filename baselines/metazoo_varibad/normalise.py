@@ -1,6 +1,7 @@
-"""VI-HN's input normalisation: the belief [mean, logvar] is standardised by running statistics before the
-hypernetwork reads it, as the original policy does with ``norm_latent_for_policy=True`` (jacooba/hyper,
+"""The belief [mean, logvar] standardised by running statistics before the policy reads it, as the original
+policies do with ``norm_latent_for_policy=True`` (lmzintgraf/varibad and its fork jacooba/hyper,
 ``models/policy.py``: ``latent_rms``, updated by ``Policy.update_rms`` from each rollout before the update).
+VI-HN always standardises; VariBAD does with ``method.policy_input=standardised``.
 
 ``BeliefNormalizer`` is the policy's features extractor; ``BeliefStatsCallback`` feeds it the beliefs of the
 observations the agent collects and updates every normaliser of the policy at the end of each rollout
@@ -21,7 +22,7 @@ class BeliefNormalizer(BaseFeaturesExtractor):
     """``[s | belief]`` -> ``[s | (belief - mean) / sqrt(var + 1e-8)]``; the statistics are buffers (saved with
     the policy) that only ``update`` changes, so every forward pass of a batch uses the same ones.
 
-    ``task_aware=False`` (VI-HN's ``task_aware`` probe) gives ``[s | 0]``: the hypernetwork then generates one
+    ``task_aware=False`` (VI-HN's ``task_aware`` probe) gives ``[s | 0]``: VI-HN's hypernetwork then generates one
     network for every belief.
     """
 
