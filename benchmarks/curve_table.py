@@ -14,6 +14,7 @@ import argparse
 from collections.abc import Sequence
 
 from metazoo.apps.report import Run, label, learning_curve, load_runs
+from metazoo.errors import MetazooError
 
 
 def column_name(run: Run, regime: str) -> str:
@@ -59,7 +60,10 @@ def runs_in(paths: Sequence[str]) -> list[Run]:
 
 def main(argv: Sequence[str] | None = None) -> None:
     args = parser().parse_args(argv)
-    print(table(runs_in(args.paths), [g for g in args.regimes.split(",") if g], args.returns))
+    try:
+        print(table(runs_in(args.paths), [g for g in args.regimes.split(",") if g], args.returns))
+    except MetazooError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from metazoo.apps.report import (
     mark_gap_closed,
     mean_spread_text,
 )
+from metazoo.errors import MetazooError
 
 #: Paper Table 1 (moderate, extreme) and Table 2 (HalfCheetah direction, one number).
 PAPER = {
@@ -149,9 +150,12 @@ def table(paths: list[str], families: str, regimes: str, times: bool = False) ->
     return "\n".join(lines)
 
 
-def main() -> None:
-    args = parser().parse_args()
-    print(table(args.paths, args.families, args.regimes, args.times))
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    try:
+        print(table(args.paths, args.families, args.regimes, args.times))
+    except MetazooError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

@@ -46,3 +46,10 @@ def test_a_curve_table_lists_every_evaluation_of_a_run_and_ends_at_its_result():
     returns = curves.table(curves.runs_in([str(run)]), ["train"], returns=True).splitlines()
     assert returns[0] == "| env transitions | SAC s0 train |"
     assert returns[-1] == f"| {final['env_steps']['total']:,} | {final['regimes']['train']['mean']:.1f} |"
+
+
+def test_the_table_scripts_refuse_a_folder_without_finished_runs_in_one_line(tmp_path):
+    (tmp_path / "unfinished").mkdir()
+    for name in ("curve_table", "paper_table"):
+        with pytest.raises(SystemExit, match=r"^error: no finished run \(results.json\) under "):
+            load_benchmark(name).main([str(tmp_path / "unfinished")])
