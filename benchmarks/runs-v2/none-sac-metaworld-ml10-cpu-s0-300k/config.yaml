@@ -1,0 +1,33 @@
+experiment:
+  method: none
+  agent: sac
+  family: metaworld-ml10
+  preset: cpu
+  seed: 0
+  total_steps: 300000
+  eval_episodes: 2
+  eval_every: 50000
+  checkpoint_every: 25000
+  torch_threads: 1
+method: {}
+agent:
+  learning_rate: 0.0003
+  gamma: 0.99
+  n_envs: 1
+  net_arch:
+  - 64
+  - 64
+  activation: relu
+  adam_impl: fused
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 1000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  save_replay_buffer: true
+family:
+  benchmark_seed: null
+  reward_function_version: v2
+  horizon: 500
