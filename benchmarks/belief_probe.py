@@ -81,15 +81,11 @@ def probe_run(path: str | Path, segments: Sequence[int] = ()) -> dict[str, objec
     seed = trainer.exp.settings.seed + 20_000
     tasks = [t for d in trainer.sets["train"] for t in d.tasks]
     beliefs = np.stack([rollout_observations(trainer, t, steps, seed)[:, state_dim:] for t in tasks])
-    raw = {"raw_abs": float(np.abs(beliefs).mean()), "raw_spread": float(beliefs.reshape(-1, beliefs.shape[-1])
-                                                                         .std(axis=0).mean())}
+    flat = beliefs.reshape(-1, beliefs.shape[-1])
+    raw = {"raw_abs": float(np.abs(beliefs).mean()), "raw_spread": float(flat.std(axis=0).mean())}
     stretches = separation(beliefs, list(segments)) if segments else []
     scale = standardiser(trainer)
-    if scale is None:
-        flat = beliefs.reshape(-1, beliefs.shape[-1])
-        beliefs = (beliefs - flat.mean(axis=0)) / (flat.std(axis=0) + 1e-8)
-    else:
-        beliefs = scale(beliefs)
+    beliefs = scale(beliefs) if scale else (beliefs - flat.mean(axis=0)) / (flat.std(axis=0) + 1e-8)
     s = trainer.exp.settings
     return {"run": str(path), "method": s.method, "agent": s.agent, "tasks": len(tasks), "steps": steps,
             "standardised_by": "the policy's running statistics" if scale else "the replayed steps",

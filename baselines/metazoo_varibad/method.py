@@ -311,7 +311,7 @@ class VariBAD(Method):
 
     def agent_kwargs(self, agent: AgentInfo) -> dict[str, dict[str, Any]]:
         kwargs: dict[str, dict[str, Any]] = {}
-        if self.config.policy_input == "standardised":
+        if self.standardises_belief:
             kwargs["policy_kwargs"] = {"features_extractor_class": BeliefNormalizer,
                                        "features_extractor_kwargs": {"state_dim": self.spec.obs_dim}}
         if agent.on_policy:  # PPO keeps the beliefs seen when acting: detached, as in the original
@@ -321,10 +321,14 @@ class VariBAD(Method):
                                  "replay_buffer_kwargs": {"layout": layout, "latent_dim": self.config.latent_dim}}
         return kwargs
 
+    @property
+    def standardises_belief(self) -> bool:
+        """Whether the policy reads the belief standardised by running statistics (``policy_input``)."""
+        return self.config.policy_input == "standardised"
+
     def callbacks(self) -> list[BaseCallback]:
-        if self.config.policy_input == "standardised":
-            return [VAECallback(self), BeliefStatsCallback(self.spec.obs_dim)]
-        return [VAECallback(self)]
+        stats = [BeliefStatsCallback(self.spec.obs_dim)] if self.standardises_belief else []
+        return [VAECallback(self), *stats]
 
     def train_vae(self) -> dict[str, float]:
         """``config.updates`` ELBO gradient steps on trials of the store, then the training env's open trials
