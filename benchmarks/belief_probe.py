@@ -1,11 +1,11 @@
-"""What the policy's belief input carries: the task, the time in the trial, or neither (VariBAD, VI-HN).
+"""What the policy's belief input carries: the task, the time in the trial, or neither (VariBAD, VI-HN, PEARL).
 
     python benchmarks/belief_probe.py benchmarks/ablation-v2/vi-hn-ppo-pendulum-cpu-s2-blind
 
 Loads each run's last checkpoint, replays the trained policy for one whole trial on every training task
-(deterministic actions, the method's own observation pipeline) and splits the variance of the belief
-coordinates of the observation, standardised as the policy standardises them (VI-HN's running statistics;
-per coordinate over the replayed steps for VariBAD, whose policy reads the raw belief), into
+(deterministic actions, the method's own observation pipeline) and splits the variance of the belief the
+policy reads, standardised as the policy standardises it (VI-HN's running statistics; per coordinate over
+the replayed steps for VariBAD, whose policy reads the raw belief, and for PEARL), into
 
 - ``task``: the spread of each task's trial mean (what a task-inferring input should carry),
 - ``time``: the spread over the trial's steps of the mean over tasks (where in the trial, the same for every
@@ -20,6 +20,11 @@ belief, which is what the hypernetwork's first layer reads (1 if the running sta
 tasks' beliefs are there: per coordinate, the spread of the tasks' means over the stretch divided by the mean
 spread within a task over it, the largest and the mean over the coordinates; and the raw belief's scale (mean
 absolute value and spread over tasks and steps), which is what a policy that reads the raw belief sees.
+``--state-column 8`` adds, per stretch and task, the mean of that column of the state (HalfCheetah's forward
+velocity), to see whether the behaviour follows the belief.
+
+The belief is the observation's columns after the state (VariBAD's and VI-HN's belief), or, for a policy whose
+features extractor infers it from a context window in the observation (PEARL), the posterior mean it computes.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from metazoo.apps.report import rollout_observations
 from metazoo.progress import Progress
@@ -62,6 +68,24 @@ def separation(beliefs: np.ndarray, bounds: Sequence[int]) -> list[dict[str, flo
     return rows
 
 
+def task_input(trainer: Trainer, observations: np.ndarray) -> np.ndarray:
+    """What the policy reads of the task at each replayed step (steps, k): the posterior mean of a features
+    extractor that infers it from the observation (``posterior``, PEARL's), else the columns after the state."""
+    reader = next((m for m in trainer.agent.model.policy.modules() if callable(getattr(m, "posterior", None))), None)
+    if reader is None:
+        return observations[:, trainer.method.spec.obs_dim:]
+    with torch.no_grad():
+        _, mean, _ = reader.posterior(torch.as_tensor(observations, dtype=torch.float32), graph=False)
+    return mean.numpy().astype(np.float64)
+
+
+def state_means(states: np.ndarray, column: int, bounds: Sequence[int]) -> list[list[float]]:
+    """Per stretch [bounds[i], bounds[i+1]) of the trial, each task's mean of state ``column`` (``states``:
+    tasks, steps, state coordinates)."""
+    ends = [*bounds[1:], states.shape[1]]
+    return [states[:, lo:hi, column].mean(axis=1).tolist() for lo, hi in zip(bounds, ends, strict=True)]
+
+
 def standardiser(trainer: Trainer):
     """The map the policy applies to the belief columns: VI-HN's ``BeliefNormalizer`` statistics, or None."""
     extractor = getattr(trainer.agent.model.policy, "features_extractor", None)
@@ -72,24 +96,34 @@ def standardiser(trainer: Trainer):
     return lambda b: (b - mean) / std
 
 
-def probe_run(path: str | Path, segments: Sequence[int] = ()) -> dict[str, object]:
+def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int | None = None) -> dict[str, object]:
     trainer = Trainer.resume(path, Progress(enabled=False), lock=False)  # reads the run, writes nothing
     if trainer.load_latest() is None:
         raise SystemExit(f"error: {path} has no checkpoint to load; rerun it (checkpoints are not committed)")
     state_dim = trainer.method.spec.obs_dim
-    steps = trainer.method.trial_length
+    steps = trainer.method.spec.horizon * trainer.method.episodes_per_trial
     seed = trainer.exp.settings.seed + 20_000
     tasks = [t for d in trainer.sets["train"] for t in d.tasks]
-    beliefs = np.stack([rollout_observations(trainer, t, steps, seed)[:, state_dim:] for t in tasks])
+    if list(segments) != sorted(set(segments)) or any(b < 0 or b >= steps for b in segments):
+        raise SystemExit(f"error: --segments {','.join(map(str, segments))} must rise from 0 and stay below the "
+                         f"trial's {steps} steps; write e.g. --segments 0,100,{steps // 2}")
+    observations = [rollout_observations(trainer, t, steps, seed) for t in tasks]
+    beliefs = np.stack([task_input(trainer, o) for o in observations])
+    states = np.stack([o[:, :state_dim] for o in observations])
     flat = beliefs.reshape(-1, beliefs.shape[-1])
     raw = {"raw_abs": float(np.abs(beliefs).mean()), "raw_spread": float(flat.std(axis=0).mean())}
     stretches = separation(beliefs, list(segments)) if segments else []
+    if stretches and state_column is not None:
+        for stretch, means in zip(stretches, state_means(states, state_column, list(segments)), strict=True):
+            stretch["state"] = means
     scale = standardiser(trainer)
     beliefs = scale(beliefs) if scale else (beliefs - flat.mean(axis=0)) / (flat.std(axis=0) + 1e-8)
     s = trainer.exp.settings
     return {"run": str(path), "method": s.method, "agent": s.agent, "tasks": len(tasks), "steps": steps,
             "standardised_by": "the policy's running statistics" if scale else "the replayed steps",
-            **variance_split(beliefs), **raw, "segments": stretches}
+            **variance_split(beliefs), **raw, "segments": stretches,
+            "state_column": state_column if stretches else None,
+            "task_labels": [",".join(f"{k}={v}" for k, v in t.params) for t in tasks]}
 
 
 def markdown(rows: Sequence[dict[str, object]], command: str) -> str:
@@ -105,22 +139,32 @@ def markdown(rows: Sequence[dict[str, object]], command: str) -> str:
             lines += ["", f"{r['run']}: the raw belief's mean absolute value {r['raw_abs']:.2f}, its spread per "
                       f"coordinate {r['raw_spread']:.3f} (mean over coordinates). Tasks apart, per stretch of the "
                       "trial (spread of the tasks' means over the mean within-task spread, per coordinate):", "",
-                      "| steps | largest over coordinates | mean over coordinates |", "|---|---|---|"]
-            lines += [f"| {s['from']}-{s['to']} | {s['max']:.2f} | {s['mean']:.2f} |" for s in r["segments"]]
+                      "| steps | largest over coordinates | mean over coordinates |"
+                      + (f" state column {r['state_column']}, mean per task ({' / '.join(r['task_labels'])}) |"
+                         if r["state_column"] is not None else ""),
+                      "|---|---|---|" + ("---|" if r["state_column"] is not None else "")]
+            lines += [f"| {s['from']}-{s['to']} | {s['max']:.2f} | {s['mean']:.2f} |"
+                      + (" " + " / ".join(f"{v:.2f}" for v in s["state"]) + " |" if "state" in s else "")
+                      for s in r["segments"]]
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", help="run folders of VariBAD or VI-HN with a checkpoint")
+    parser.add_argument("runs", nargs="+", help="run folders of VariBAD, VI-HN or PEARL with a checkpoint")
     parser.add_argument("--out", help="also write the table to this file")
     parser.add_argument("--segments", help="comma-separated first steps of the trial's stretches, e.g. 0,100,500: "
                         "how far apart the tasks' beliefs are in each")
+    parser.add_argument("--state-column", type=int, help="with --segments: also each task's mean of this state "
+                        "column per stretch (8: HalfCheetah's forward velocity)")
     args = parser.parse_args(argv)
+    if args.state_column is not None and not args.segments:
+        parser.error("--state-column needs --segments: write e.g. --segments 0,100 --state-column 8")
     segments = [int(s) for s in args.segments.split(",")] if args.segments else []
     command = "python benchmarks/belief_probe.py " + " ".join(args.runs)
     command += f" --segments {args.segments}" if args.segments else ""
-    text = markdown([probe_run(r, segments) for r in args.runs], command)
+    command += f" --state-column {args.state_column}" if args.state_column is not None else ""
+    text = markdown([probe_run(r, segments, args.state_column) for r in args.runs], command)
     print(text)
     if args.out:
         Path(args.out).write_text(text + "\n")

@@ -33,3 +33,32 @@ def test_separation_per_stretch_finds_where_in_the_trial_the_tasks_come_apart():
     assert (early["from"], early["to"], late["from"], late["to"]) == (0, 100, 100, steps)
     assert early["max"] < 0.3 and late["max"] > 5  # tasks 10 apart, each with a spread of 0.5
     assert late["mean"] == pytest.approx(late["max"] / 2, rel=0.1)  # the other coordinate carries nothing
+
+
+def test_the_belief_is_the_columns_after_the_state_unless_the_policy_infers_a_posterior_from_the_observation():
+    from types import SimpleNamespace
+
+    import torch
+
+    probe = load_benchmark("belief_probe")
+    observations = np.arange(12, dtype=np.float64).reshape(3, 4)  # 3 steps: a 2-d state, then 2 more columns
+
+    class Reader(torch.nn.Module):
+        def posterior(self, obs: torch.Tensor, graph: bool | None = None):
+            return obs[:, :2], 10 * obs[:, 3:], torch.ones(len(obs), 1)
+
+    def trainer_with(policy: torch.nn.Module):
+        return SimpleNamespace(agent=SimpleNamespace(model=SimpleNamespace(policy=policy)),
+                               method=SimpleNamespace(spec=SimpleNamespace(obs_dim=2)))
+
+    plain = torch.nn.Sequential(torch.nn.Linear(4, 1))
+    np.testing.assert_array_equal(probe.task_input(trainer_with(plain), observations), observations[:, 2:])
+    inferring = torch.nn.Sequential(torch.nn.Linear(4, 1), Reader())
+    np.testing.assert_array_equal(probe.task_input(trainer_with(inferring), observations), 10 * observations[:, 3:])
+
+
+def test_state_means_gives_each_tasks_mean_of_one_state_column_per_stretch():
+    probe = load_benchmark("belief_probe")
+    states = np.zeros((2, 6, 3))
+    states[0, :, 1], states[1, :, 1] = np.arange(6), -np.arange(6)  # column 1 runs up for task 0, down for task 1
+    assert probe.state_means(states, 1, [0, 2]) == [[0.5, -0.5], [3.5, -3.5]]
