@@ -7,6 +7,7 @@ The template, ``benchmarks/ledger.md.in``, is the ledger's prose with directives
 
 - ``@table ARGS``: what ``python benchmarks/paper_table.py ARGS`` prints (tables from run folders);
 - ``@curves ARGS``: what ``python benchmarks/curve_table.py ARGS`` prints (learning curves from run folders);
+- ``@tasks ARGS``: what ``python benchmarks/task_table.py ARGS`` prints (each row's return per task);
 - ``@ablation``: the output of ``python benchmarks/ablation_table.py``;
 - ``@include PATH``: a measurement saved by a benchmark script (``benchmarks/measurements/``).
 
@@ -26,6 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import curve_table  # noqa: E402 - the sibling scripts, imported once rather than run per table
 import paper_table  # noqa: E402
+import task_table  # noqa: E402
+
+from metazoo.apps.report import load_runs  # noqa: E402
 
 TEMPLATE = ROOT / "benchmarks" / "ledger.md.in"
 LEDGER = ROOT / "docs" / "results.md"
@@ -41,8 +45,11 @@ def script_output(script: str, args: list[str]) -> str:
 
 def expand(line: str) -> str:
     directive, _, rest = line.partition(" ")
-    if directive in ("@table", "@curves"):  # globs are expanded here, relative to the repository
+    if directive in ("@table", "@curves", "@tasks"):  # globs are expanded here, relative to the repository
         argv = [x for a in shlex.split(rest) for x in (sorted(glob.glob(a, root_dir=ROOT)) if "*" in a else [a])]
+        if directive == "@tasks":
+            args = task_table.parser().parse_args(argv)
+            return task_table.table(load_runs([str(ROOT / p) for p in args.paths]), args.regimes.split(","))
         if directive == "@curves":
             args = curve_table.parser().parse_args(argv)
             return curve_table.table(curve_table.runs_in([str(ROOT / p) for p in args.paths]),

@@ -50,6 +50,23 @@ def test_a_curve_table_lists_every_evaluation_of_a_run_and_ends_at_its_result():
 
 def test_the_table_scripts_refuse_a_folder_without_finished_runs_in_one_line(tmp_path):
     (tmp_path / "unfinished").mkdir()
-    for name in ("curve_table", "paper_table"):
+    for name in ("curve_table", "paper_table", "task_table"):
         with pytest.raises(SystemExit, match=r"^error: no finished run \(results.json\) under "):
             load_benchmark(name).main([str(tmp_path / "unfinished")])
+
+
+def test_a_task_table_averages_each_task_over_its_episodes_then_over_seeds(tmp_path):
+    from metazoo.apps.report import Run
+
+    def run(seed: int, method: str, returns: list[float]) -> Run:  # two trials of two episodes: tasks a, b
+        env = {"returns": returns, "tasks": ["fam[d=a]", "fam[d=b]"]}
+        results = {"agent": "sac", "method": method, "preset": "cpu", "seed": seed, "family": "fam",
+                   "regimes": {"train": {"envs": {"e0": env}}}}
+        return Run(tmp_path / f"{method}-{seed}", results)
+
+    tasks = load_benchmark("task_table")
+    runs = [run(0, "pearl", [1, 3, 10, 10]), run(1, "pearl", [3, 5, 20, 20]), run(0, "none", [0, 0, -4, -6])]
+    lines = tasks.table(runs, ["train", "test"]).splitlines()
+    assert lines[0] == "| method | train d=a | train d=b | seeds |"  # no run has a test regime: no column
+    assert lines[2] == "| SAC | 0.0 | -5.0 | 1 |"  # plain first
+    assert lines[3] == "| pearl (SAC) | 3.0 ± 1.4 | 15.0 ± 7.1 | 2 |"  # seeds' task means 2, 4 and 10, 20
