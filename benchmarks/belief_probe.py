@@ -1,4 +1,6 @@
-"""What the policy's belief input carries: the task, the time in the trial, or neither (VariBAD, VI-HN, PEARL).
+"""What the policy's belief input carries: the task, the time in the trial, or neither.
+
+VariBAD, VI-HN, PEARL, RMF-RL and RNN-HN (the belief each reads is defined at the end).
 
     python benchmarks/belief_probe.py benchmarks/ablation-v2/vi-hn-ppo-pendulum-cpu-s2-blind
 
@@ -23,8 +25,9 @@ absolute value and spread over tasks and steps), which is what a policy that rea
 ``--state-column 8`` adds, per stretch and task, the mean of that column of the state (HalfCheetah's forward
 velocity), to see whether the behaviour follows the belief.
 
-The belief is the observation's columns after the state (VariBAD's and VI-HN's belief), or, for a policy whose
-features extractor infers it from a context window in the observation (PEARL), the posterior mean it computes.
+The belief is the observation's columns after the state (VariBAD's and VI-HN's belief); for a policy whose
+features extractor infers it from a context window in the observation (PEARL), the posterior mean it computes;
+for a recurrent policy (RMF-RL, RNN-HN), the actor's hidden state carried through the trial.
 """
 
 from __future__ import annotations
@@ -32,12 +35,14 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from metazoo.apps.report import rollout_observations
 from metazoo.progress import Progress
+from metazoo.recurrent import ACTOR_SLOT
 from metazoo.train import Trainer
 
 
@@ -68,10 +73,16 @@ def separation(beliefs: np.ndarray, bounds: Sequence[int]) -> list[dict[str, flo
     return rows
 
 
-def task_input(trainer: Trainer, observations: np.ndarray) -> np.ndarray:
-    """What the policy reads of the task at each replayed step (steps, k): the posterior mean of a features
+def task_input(trainer: Trainer, observations: np.ndarray, carried: Sequence[Any] = ()) -> np.ndarray:
+    """What the policy reads of the task at each replayed step (steps, k): a recurrent policy's actor hidden
+    state after each observation (``carried``, RMF-RL's and RNN-HN's), the posterior mean of a features
     extractor that infers it from the observation (``posterior``, PEARL's), else the columns after the state."""
-    reader = next((m for m in trainer.agent.model.policy.modules() if callable(getattr(m, "posterior", None))), None)
+    policy = trainer.agent.model.policy
+    if hasattr(policy, "carry_extractors"):
+        layout = policy.carry_extractors()[0].layout
+        states = np.stack([np.asarray(c, dtype=np.float64).reshape(layout.slots, layout.hidden) for c in carried])
+        return states[:, ACTOR_SLOT]
+    reader = next((m for m in policy.modules() if callable(getattr(m, "posterior", None))), None)
     if reader is None:
         return observations[:, trainer.method.spec.obs_dim:]
     with torch.no_grad():
@@ -96,20 +107,20 @@ def standardiser(trainer: Trainer):
     return lambda b: (b - mean) / std
 
 
-def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int | None = None) -> dict[str, object]:
-    trainer = Trainer.resume(path, Progress(enabled=False), lock=False)  # reads the run, writes nothing
-    if trainer.load_latest() is None:
-        raise SystemExit(f"error: {path} has no checkpoint to load; rerun it (checkpoints are not committed)")
-    state_dim = trainer.method.spec.obs_dim
-    steps = trainer.method.spec.horizon * trainer.method.episodes_per_trial
-    seed = trainer.exp.settings.seed + 20_000
-    tasks = [t for d in trainer.sets["train"] for t in d.tasks]
-    if list(segments) != sorted(set(segments)) or any(b < 0 or b >= steps for b in segments):
-        raise SystemExit(f"error: --segments {','.join(map(str, segments))} must rise from 0 and stay below the "
-                         f"trial's {steps} steps; write e.g. --segments 0,100,{steps // 2}")
-    observations = [rollout_observations(trainer, t, steps, seed) for t in tasks]
-    beliefs = np.stack([task_input(trainer, o) for o in observations])
-    states = np.stack([o[:, :state_dim] for o in observations])
+def replay(trainer: Trainer, tasks: Sequence[Any], steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(beliefs (tasks, steps, k), states (tasks, steps, state_dim)) of one trial per task under ``seed``."""
+    carried: list[list[Any]] = [[] for _ in tasks]
+    observations = []
+    for task, states in zip(tasks, carried, strict=True):
+        torch.manual_seed(seed)  # the same draws for every task, whatever ran before (PEARL samples z when acting)
+        observations.append(rollout_observations(trainer, task, steps, seed, states))
+    beliefs = np.stack([task_input(trainer, o, c) for o, c in zip(observations, carried, strict=True)])
+    return beliefs, np.stack([o[:, : trainer.method.spec.obs_dim] for o in observations])
+
+
+def measure(trainer: Trainer, beliefs: np.ndarray, states: np.ndarray, segments: Sequence[int],
+            state_column: int | None) -> dict[str, Any]:
+    """The variance split, the raw scale and the per-stretch separation of one replay's beliefs."""
     flat = beliefs.reshape(-1, beliefs.shape[-1])
     raw = {"raw_abs": float(np.abs(beliefs).mean()), "raw_spread": float(flat.std(axis=0).mean())}
     stretches = separation(beliefs, list(segments)) if segments else []
@@ -118,17 +129,44 @@ def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int 
             stretch["state"] = means
     scale = standardiser(trainer)
     beliefs = scale(beliefs) if scale else (beliefs - flat.mean(axis=0)) / (flat.std(axis=0) + 1e-8)
+    return {"standardised_by": "the policy's running statistics" if scale else "the replayed steps",
+            **variance_split(beliefs), **raw, "segments": stretches}
+
+
+def mean_of(measured: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The mean over replays of every figure of ``measure`` (per stretch, and per task for the state means)."""
+    first = measured[0]
+    out = {k: float(np.mean([m[k] for m in measured])) if isinstance(v, float) else v for k, v in first.items()}
+    out["segments"] = [
+        {k: (np.mean([m["segments"][i][k] for m in measured], axis=0).tolist() if k == "state"
+             else float(np.mean([m["segments"][i][k] for m in measured])) if k in ("max", "mean") else v)
+         for k, v in stretch.items()}
+        for i, stretch in enumerate(first["segments"])]
+    return out
+
+
+def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int | None = None,
+              trials: int = 1) -> dict[str, object]:
+    trainer = Trainer.resume(path, Progress(enabled=False), lock=False)  # reads the run, writes nothing
+    if trainer.load_latest() is None:
+        raise SystemExit(f"error: {path} has no checkpoint to load; rerun it (checkpoints are not committed)")
+    steps = trainer.method.spec.horizon * trainer.method.episodes_per_trial
+    seed = trainer.exp.settings.seed + 20_000
+    tasks = [t for d in trainer.sets["train"] for t in d.tasks]
+    if list(segments) != sorted(set(segments)) or any(b < 0 or b >= steps for b in segments):
+        raise SystemExit(f"error: --segments {','.join(map(str, segments))} must rise from 0 and stay below the "
+                         f"trial's {steps} steps; write e.g. --segments 0,100,{steps // 2}")
+    measured = [measure(trainer, *replay(trainer, tasks, steps, seed + r), segments, state_column)
+                for r in range(trials)]
     s = trainer.exp.settings
     return {"run": str(path), "method": s.method, "agent": s.agent, "tasks": len(tasks), "steps": steps,
-            "standardised_by": "the policy's running statistics" if scale else "the replayed steps",
-            **variance_split(beliefs), **raw, "segments": stretches,
-            "state_column": state_column if stretches else None,
+            "trials": trials, **mean_of(measured), "state_column": state_column if segments else None,
             "task_labels": [",".join(f"{k}={v}" for k, v in t.params) for t in tasks]}
 
 
 def markdown(rows: Sequence[dict[str, object]], command: str) -> str:
     lines = [f"Belief variance split (`{command}`): shares of the standardised belief's variance, mean over its "
-             "coordinates, one trial per training task.", "",
+             f"coordinates, one trial per training task, mean over {rows[0]['trials']} replay(s).", "",
              "| run | tasks x steps | task | time in trial | rest | task SNR | mean square |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -151,10 +189,13 @@ def markdown(rows: Sequence[dict[str, object]], command: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", help="run folders of VariBAD, VI-HN or PEARL with a checkpoint")
+    parser.add_argument("runs", nargs="+", help="run folders of VariBAD, VI-HN, PEARL, RMF-RL or RNN-HN with a "
+                        "checkpoint")
     parser.add_argument("--out", help="also write the table to this file")
     parser.add_argument("--segments", help="comma-separated first steps of the trial's stretches, e.g. 0,100,500: "
                         "how far apart the tasks' beliefs are in each")
+    parser.add_argument("--trials", type=int, default=1, help="replays of one trial per task, each with its own "
+                        "seed; every figure is their mean (default: 1)")
     parser.add_argument("--state-column", type=int, help="with --segments: also each task's mean of this state "
                         "column per stretch (8: HalfCheetah's forward velocity)")
     args = parser.parse_args(argv)
@@ -164,7 +205,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     command = "python benchmarks/belief_probe.py " + " ".join(args.runs)
     command += f" --segments {args.segments}" if args.segments else ""
     command += f" --state-column {args.state_column}" if args.state_column is not None else ""
-    text = markdown([probe_run(r, segments, args.state_column) for r in args.runs], command)
+    command += f" --trials {args.trials}" if args.trials != 1 else ""
+    if args.trials < 1:
+        parser.error(f"--trials {args.trials}: replay at least one trial, e.g. --trials 3")
+    text = markdown([probe_run(r, segments, args.state_column, args.trials) for r in args.runs], command)
     print(text)
     if args.out:
         Path(args.out).write_text(text + "\n")

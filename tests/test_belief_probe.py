@@ -62,3 +62,32 @@ def test_state_means_gives_each_tasks_mean_of_one_state_column_per_stretch():
     states = np.zeros((2, 6, 3))
     states[0, :, 1], states[1, :, 1] = np.arange(6), -np.arange(6)  # column 1 runs up for task 0, down for task 1
     assert probe.state_means(states, 1, [0, 2]) == [[0.5, -0.5], [3.5, -3.5]]
+
+
+def test_a_recurrent_policys_belief_is_its_actors_carried_hidden_state():
+    from types import SimpleNamespace
+
+    import torch
+
+    probe = load_benchmark("belief_probe")
+
+    class Carrying(torch.nn.Module):  # two slots (actor, critic) of three hidden units each
+        def carry_extractors(self):
+            return [SimpleNamespace(layout=SimpleNamespace(slots=2, hidden=3))]
+
+    trainer = SimpleNamespace(agent=SimpleNamespace(model=SimpleNamespace(policy=Carrying())),
+                              method=SimpleNamespace(spec=SimpleNamespace(obs_dim=2)))
+    carried = [np.arange(6.0)[None] + 10 * t for t in range(4)]  # the state returned after each of 4 steps
+    beliefs = probe.task_input(trainer, np.zeros((4, 9)), carried)
+    np.testing.assert_array_equal(beliefs, np.stack([np.arange(3.0) + 10 * t for t in range(4)]))
+
+
+def test_replays_are_averaged_figure_by_figure_and_per_task_for_the_state_means():
+    probe = load_benchmark("belief_probe")
+    one = {"standardised_by": "x", "task": 0.2, "snr": 1.0,
+           "segments": [{"from": 0, "to": 5, "max": 2.0, "mean": 1.0, "state": [1.0, -1.0]}]}
+    two = {"standardised_by": "x", "task": 0.4, "snr": 3.0,
+           "segments": [{"from": 0, "to": 5, "max": 4.0, "mean": 2.0, "state": [3.0, -3.0]}]}
+    mean = probe.mean_of([one, two])
+    assert mean["task"] == pytest.approx(0.3) and mean["snr"] == pytest.approx(2.0)
+    assert mean["segments"] == [{"from": 0, "to": 5, "max": 3.0, "mean": 1.5, "state": [2.0, -2.0]}]

@@ -533,8 +533,12 @@ def plot_adaptation(runs: Sequence[Run], family: str, path: Path) -> Path | None
     return path
 
 
-def rollout_observations(trainer: Any, task: Any, steps: int, seed: int) -> np.ndarray:
-    """The first ``steps`` observations the trained policy sees on ``task`` (through the method's pipeline)."""
+def rollout_observations(trainer: Any, task: Any, steps: int, seed: int,
+                         carried: list[Any] | None = None) -> np.ndarray:
+    """The first ``steps`` observations the trained policy sees on ``task`` (through the method's pipeline).
+
+    ``carried``, if given, receives the state the agent returns for each observation (a recurrent policy's
+    hidden state after reading it; None for the others)."""
     from metazoo.envs import make_vec_env
     from metazoo.interfaces import TaskDistribution
 
@@ -546,8 +550,12 @@ def rollout_observations(trainer: Any, task: Any, steps: int, seed: int) -> np.n
     )
     obs = venv.reset()
     seen, state, starts = [np.asarray(obs[0]).ravel()], None, np.ones(1, dtype=bool)
-    while len(seen) < steps:
+    while True:
         actions, state = trainer.agent.predict(obs, state=state, episode_start=starts, deterministic=True)
+        if carried is not None:
+            carried.append(None if state is None else np.array(state, copy=True))
+        if len(seen) == steps:
+            break
         obs, _, starts, _ = venv.step(actions)
         seen.append(np.asarray(obs[0]).ravel())
     venv.close()
