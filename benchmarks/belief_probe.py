@@ -33,7 +33,7 @@ for a recurrent policy (RMF-RL, RNN-HN), the actor's hidden state carried throug
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -118,31 +118,31 @@ def replay(trainer: Trainer, tasks: Sequence[Any], steps: int, seed: int) -> tup
     return beliefs, np.stack([o[:, : trainer.method.spec.obs_dim] for o in observations])
 
 
-def measure(trainer: Trainer, beliefs: np.ndarray, states: np.ndarray, segments: Sequence[int],
-            state_column: int | None) -> dict[str, Any]:
-    """The variance split, the raw scale and the per-stretch separation of one replay's beliefs."""
+def measure(beliefs: np.ndarray, states: np.ndarray, segments: Sequence[int], state_column: int | None,
+            scale: Callable[[np.ndarray], np.ndarray] | None) -> dict[str, Any]:
+    """The variance split, the raw scale and the per-stretch separation of one replay's beliefs; ``scale``: the
+    policy's own standardisation (``standardiser``), or None to standardise over the replayed steps."""
     flat = beliefs.reshape(-1, beliefs.shape[-1])
     raw = {"raw_abs": float(np.abs(beliefs).mean()), "raw_spread": float(flat.std(axis=0).mean())}
     stretches = separation(beliefs, list(segments)) if segments else []
     if stretches and state_column is not None:
         for stretch, means in zip(stretches, state_means(states, state_column, list(segments)), strict=True):
             stretch["state"] = means
-    scale = standardiser(trainer)
     beliefs = scale(beliefs) if scale else (beliefs - flat.mean(axis=0)) / (flat.std(axis=0) + 1e-8)
     return {"standardised_by": "the policy's running statistics" if scale else "the replayed steps",
             **variance_split(beliefs), **raw, "segments": stretches}
 
 
 def mean_of(measured: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The mean over replays of every figure of ``measure`` (per stretch, and per task for the state means)."""
-    first = measured[0]
-    out = {k: float(np.mean([m[k] for m in measured])) if isinstance(v, float) else v for k, v in first.items()}
-    out["segments"] = [
-        {k: (np.mean([m["segments"][i][k] for m in measured], axis=0).tolist() if k == "state"
-             else float(np.mean([m["segments"][i][k] for m in measured])) if k in ("max", "mean") else v)
-         for k, v in stretch.items()}
-        for i, stretch in enumerate(first["segments"])]
-    return out
+    """The mean over replays of every figure of ``measure`` (per stretch, and per task for the state means);
+    what is not a figure (labels, stretch bounds) is the first replay's."""
+    def mean(dicts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        first = dicts[0]
+        return {k: np.mean([d[k] for d in dicts], axis=0).tolist() if isinstance(v, float | list) else v
+                for k, v in first.items()}
+
+    stretches = [mean([m["segments"][i] for m in measured]) for i in range(len(measured[0]["segments"]))]
+    return {**mean([{k: v for k, v in m.items() if k != "segments"} for m in measured]), "segments": stretches}
 
 
 def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int | None = None,
@@ -150,13 +150,14 @@ def probe_run(path: str | Path, segments: Sequence[int] = (), state_column: int 
     trainer = Trainer.resume(path, Progress(enabled=False), lock=False)  # reads the run, writes nothing
     if trainer.load_latest() is None:
         raise SystemExit(f"error: {path} has no checkpoint to load; rerun it (checkpoints are not committed)")
-    steps = trainer.method.spec.horizon * trainer.method.episodes_per_trial
+    steps = trainer.method.trial_length
     seed = trainer.exp.settings.seed + 20_000
     tasks = [t for d in trainer.sets["train"] for t in d.tasks]
     if list(segments) != sorted(set(segments)) or any(b < 0 or b >= steps for b in segments):
         raise SystemExit(f"error: --segments {','.join(map(str, segments))} must rise from 0 and stay below the "
                          f"trial's {steps} steps; write e.g. --segments 0,100,{steps // 2}")
-    measured = [measure(trainer, *replay(trainer, tasks, steps, seed + r), segments, state_column)
+    scale = standardiser(trainer)
+    measured = [measure(*replay(trainer, tasks, steps, seed + r), segments, state_column, scale)
                 for r in range(trials)]
     s = trainer.exp.settings
     return {"run": str(path), "method": s.method, "agent": s.agent, "tasks": len(tasks), "steps": steps,

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from metazoo.apps.report import PLAIN_METHOD, Run, label, load_runs, mean_spread_text
+from metazoo.apps.report import Entry, Run, label, load_runs, mean_spread_text, table_rows
 from metazoo.errors import MetazooError
 
 
@@ -35,25 +35,30 @@ def short_task(task: str) -> str:
     return task.partition("[")[2].rstrip("]") or task
 
 
+def task_entries(runs: Sequence[Run], regimes: Sequence[str]) -> list[Entry]:
+    """One ``Entry`` per row, regime and task (its ``env``), its values the runs' means on that task."""
+    entries: dict[tuple, Entry] = {}
+    for run in sorted(runs, key=lambda r: r.results["seed"]):
+        for regime in (g for g in regimes if g in run.results["regimes"]):
+            for task, value in task_returns(run, regime).items():
+                key = (regime, task, *run.row)
+                entry = entries.setdefault(key, Entry(run.family, regime, task, *run.row, metric="return"))
+                entry.values.append(value)
+    return list(entries.values())
+
+
 def table(runs: Sequence[Run], regimes: Sequence[str]) -> str:
     """The markdown table of every row's per-task returns on ``regimes`` (a regime no run has is left out)."""
-    rows: dict[tuple[str, str, str], list[Run]] = {}
-    for run in sorted(runs, key=lambda r: (r.row[0], r.row[1] != PLAIN_METHOD, r.row, r.results["seed"])):
-        rows.setdefault(run.row, []).append(run)  # by agent, plain first, as paper_table.py
-    per_run = {id(r): {g: task_returns(r, g) for g in regimes if g in r.results["regimes"]} for r in runs}
-    columns = sorted({(g, t) for by_regime in per_run.values() for g, tasks in by_regime.items() for t in tasks},
-                     key=lambda c: (regimes.index(c[0]), c[1]))
+    entries = {(e.regime, e.env, e.agent, e.method, e.preset): e for e in task_entries(runs, regimes)}
+    columns = sorted({(g, t) for g, t, *_ in entries}, key=lambda c: (regimes.index(c[0]), c[1]))
     if not columns:
         raise SystemExit("error: no finished run with those regimes; pass run folders with a results.json")
     lines = ["| method | " + " | ".join(f"{g} {short_task(t)}" for g, t in columns) + " | seeds |",
              "|---" * (len(columns) + 2) + "|"]
-    for (agent, method, _), group in rows.items():
-        cells = []
-        for g, t in columns:
-            values = [per_run[id(r)][g][t] for r in group if t in per_run[id(r)].get(g, {})]
-            cells.append(mean_spread_text(float(np.mean(values)), float(np.std(values, ddof=1)) if len(values) > 1
-                                          else 0.0, len(values)) if values else "")
-        lines.append(f"| {label(agent, method)} | " + " | ".join(cells) + f" | {len(group)} |")
+    for agent, method, preset in table_rows(list(entries.values())):
+        cells = [entries.get((g, t, agent, method, preset)) for g, t in columns]
+        shown = [mean_spread_text(e.mean, e.std, e.n) if e else "" for e in cells]
+        lines.append(f"| {label(agent, method)} | " + " | ".join(shown) + f" | {max(e.n for e in cells if e)} |")
     return "\n".join(lines)
 
 

@@ -367,6 +367,11 @@ class Method(Component):
         """Episodes the env keeps one task for; histories reset at trial boundaries."""
         return int(getattr(self.config, "episodes_per_trial", 1))
 
+    @property
+    def trial_length(self) -> int:
+        """Env steps of one trial: ``episodes_per_trial`` episodes of the family's horizon."""
+        return self.episodes_per_trial * self.spec.horizon
+
     def pretrain(self, ctx: PretrainContext) -> int:
         """Offline phase before policy learning. Returns the env transitions it consumed."""
         return 0

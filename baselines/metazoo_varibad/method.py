@@ -299,10 +299,6 @@ class VariBAD(Method):
         self.updates = 0
         self.acting: BeliefObservation | None = None  # the training env, re-encoded after every VAE update
 
-    @property
-    def trial_length(self) -> int:
-        return self.config.episodes_per_trial * self.spec.horizon
-
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         wrapped = BeliefObservation(venv, self.spec, self.vae.encoder, self.store if training else None)
         if training:

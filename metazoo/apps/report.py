@@ -316,7 +316,7 @@ def mark_gap_closed(entries: Sequence[Entry]) -> None:
                 e.gap = gap_closed(e.mean, plain.mean, oracle.mean)
 
 
-def _rows(entries: Sequence[Entry]) -> list[tuple[str, str, str]]:
+def table_rows(entries: Sequence[Entry]) -> list[tuple[str, str, str]]:
     """Rows grouped by agent; the plain baseline first in each group, then the methods by name."""
     rows = {(e.agent, e.method, e.preset) for e in entries}
     return sorted(rows, key=lambda r: (r[0], r[1] != PLAIN_METHOD, r[1], r[2]))
@@ -358,7 +358,7 @@ def markdown_table(entries: Sequence[Entry], spread: str = "std") -> str:
     """
     if not entries:
         return "(no results)\n"
-    rows, cols = _rows(entries), _columns(entries)
+    rows, cols = table_rows(entries), _columns(entries)
     presets = {r[2] for r in rows}
     ns = {e.n for e in entries}
     common_n = ns.pop() if len(ns) == 1 else None
