@@ -195,11 +195,38 @@ def test_one_encoder_pass_over_the_shared_rows_gives_both_posteriors_of_the_wind
     assert (lengths[1] == lengths[0] + 1).any() and (lengths[0] == SMALL.context_size).any()  # growing and sliding
 
 
-def test_a_sac_update_runs_the_encoder_twice_and_updates_exactly_as_with_five_window_passes():
+def _recompute_every_read_with_q_pi_on_the_weights_before_the_step(agent) -> None:
+    """The reference for one SAC update: every read of a window runs the encoder over it, nothing is kept,
+    except that the critic's read for the actor loss, Q(s, pi(s)), runs it with the encoder's weights from
+    before the critic's step (oyster's ``task_z``)."""
+    encoder = agent.model.policy.context_encoder
+    state: dict = {}
+
+    def snapshot(*_):
+        state["before"] = {k: v.clone() for k, v in encoder.state_dict().items()}
+        state["reads_left"] = 1  # the critic's read of (s, pi(s)), the only read between the two optimisers
+
+    def read(source, compute, graph):
+        if state.get("reads_left") and not graph:
+            state["reads_left"] = 0
+            now = {k: v.clone() for k, v in encoder.state_dict().items()}
+            encoder.load_state_dict(state["before"])
+            try:
+                with torch.no_grad():
+                    return compute()
+            finally:
+                encoder.load_state_dict(now)
+        return compute()
+
+    encoder.kept = read
+    agent.model.policy.critic.optimizer.register_step_pre_hook(snapshot)
+    agent.model.policy.actor.optimizer.register_step_pre_hook(lambda *_: state.update(reads_left=0))
+
+
+def test_a_sac_update_runs_the_encoder_once_and_updates_exactly_as_with_five_window_passes():
     agents = {share: _filled_sac(share, learning_rate=0.05) for share in (True, False)}
     passes: dict[bool, list[int]] = {True: [], False: []}
-    # The reference: every read of a window runs the encoder over it, nothing is kept.
-    agents[False].model.policy.context_encoder.kept = lambda source, compute, graph: compute()
+    _recompute_every_read_with_q_pi_on_the_weights_before_the_step(agents[False])
     for share, agent in agents.items():
         encoder = agent.model.policy.context_encoder
         encoder.net.register_forward_hook(
@@ -207,11 +234,33 @@ def test_a_sac_update_runs_the_encoder_twice_and_updates_exactly_as_with_five_wi
         np.random.seed(1)
         torch.manual_seed(1)
         agent.model.train(gradient_steps=3, batch_size=16)
-    # One pass over 16 x (4 + 1) shared rows before the critic's step, one after it (Q(s, pi(s))).
-    assert passes[True] == [16 * 5] * 6 and passes[False] == [16 * 4] * 15
+    # One pass over 16 x (4 + 1) shared rows before the critic's step; Q(s, pi(s)) after it reuses it.
+    assert passes[True] == [16 * 5] * 3 and passes[False] == [16 * 4] * 15
     shared, windows = (agents[s].model.policy.state_dict() for s in (True, False))
     for key in windows:
         torch.testing.assert_close(shared[key], windows[key], rtol=1e-4, atol=1e-5, msg=key)
+
+
+def test_the_actor_loss_reads_the_posterior_from_before_the_critics_step_and_nothing_else_does():
+    enc, critic, actor, obs, _ = _extractors()
+    optimiser = torch.optim.SGD(enc.parameters(), lr=0.5)
+    optimiser.register_step_post_hook(enc.stepped)
+    _, before_mean, before_var = critic.posterior(obs)
+    (before_mean.sum() + before_var.sum()).backward()
+    optimiser.step()
+    with torch.no_grad():
+        fresh_mean, _ = enc(*critic.layout.split(obs)[1:])
+    assert not torch.allclose(fresh_mean, before_mean)  # the step moved the posterior
+    _, mean, var = critic.posterior(obs, graph=False)  # Q(s, pi(s)): no graph, the same batch
+    assert torch.equal(mean, before_mean.detach()) and torch.equal(var, before_var.detach())
+    assert not mean.requires_grad
+    _, with_graph, _ = critic.posterior(obs, graph=True)  # a read that backpropagates computes anew
+    torch.testing.assert_close(with_graph.detach(), fresh_mean)
+    optimiser.step()
+    other = obs.clone()
+    _, other_mean, _ = actor.posterior(other, graph=False)  # another batch: the current weights
+    with torch.no_grad():
+        torch.testing.assert_close(other_mean, enc(*critic.layout.split(other)[1:])[0])
 
 
 def test_ppo_policy_and_value_function_share_one_encoder_pass_per_batch_until_the_optimiser_steps():

@@ -70,6 +70,8 @@ class PosteriorEncoder(nn.Module):
         # (source, versions, whether its graph is still free for a caller, (mean, variance)); see ``kept``.
         self._kept: tuple[object, tuple[Any, ...], bool, tuple[torch.Tensor, torch.Tensor]] | None = None
         self._kept_noise: tuple[torch.Tensor, tuple[int, int], torch.Tensor] | None = None
+        # (source, its version, detached (mean, variance)) from before the last optimiser step; see ``stepped``.
+        self._before_step: tuple[object, int, tuple[torch.Tensor, torch.Tensor]] | None = None
 
     def factors(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-row means and variances, each (..., latent_dim); variances by softplus, clamped."""
@@ -110,9 +112,13 @@ class PosteriorEncoder(nn.Module):
         and the graph goes to the first caller that asks for it (``graph=True``); one graph serves one backward,
         so a later caller asking for a graph gets a new pass. A change is seen from version counters (of the
         weights, and of ``source`` if it is a tensor), which fused Adam does not bump: whoever steps an optimiser
-        over the encoder calls ``forget`` after each step (the policies hook it to their optimisers).
+        over the encoder calls ``forget`` or ``stepped`` after each step (the policies hook one to their
+        optimisers).
         """
         versions = (parameter_versions(self), getattr(source, "_version", 0))
+        before = self._before_step
+        if not graph and before is not None and before[0] is source and before[1] == versions[1]:
+            return before[2]
         kept = self._kept
         if kept is not None and kept[0] is source and kept[1] == versions and (not graph or kept[2]):
             if graph:
@@ -120,6 +126,7 @@ class PosteriorEncoder(nn.Module):
             return kept[3]
         result = compute()
         self._kept = (source, versions, torch.is_grad_enabled() and not graph, result)
+        self._before_step = None
         return result
 
     def noise_of(self, observations: torch.Tensor) -> torch.Tensor:
@@ -137,10 +144,26 @@ class PosteriorEncoder(nn.Module):
         """Drop the result kept by ``kept`` (the weights changed); any arguments are ignored, so that it serves as
         an optimiser's step hook."""
         self._kept = None
+        self._before_step = None
+
+    def stepped(self, *_: Any) -> None:
+        """An optimiser's step hook that keeps the batch's posteriors from before the step for the batch's later
+        reads without a graph, and drops them for everything else (``forget``).
+
+        SAC's actor loss evaluates Q(s, pi(s)) after the critic's step: with this hook its z comes from the
+        posterior inferred before that step, as oyster's ``min_q_new_actions`` reuses the ``task_z`` of the
+        update, and the encoder does not run again over the batch. A read with a graph, or of another batch,
+        computes anew."""
+        kept = self._kept
+        self.forget()
+        if kept is not None:
+            source, versions, _, (mean, var) = kept
+            self._before_step = (source, versions[1], (mean.detach(), var.detach()))
 
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
-        return {**state, "_kept": None, "_kept_noise": None}  # a batch's posteriors (and graph) never travel
+        # a batch's posteriors (and graph) never travel
+        return {**state, "_kept": None, "_kept_noise": None, "_before_step": None}
 
 
 def kl_to_prior(mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -260,7 +283,7 @@ class PearlSACPolicy(_SharedEncoderPolicy, WindowSACPolicy):
         super()._build(lr_schedule)
         params = list(self.critic.parameters()) + list(self.context_encoder.parameters())
         self.critic.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.critic.optimizer.register_step_post_hook(self.context_encoder.forget)
+        self.critic.optimizer.register_step_post_hook(self.context_encoder.stepped)
 
 
 class PearlPPOPolicy(_SharedEncoderPolicy, ActorCriticPolicy):
