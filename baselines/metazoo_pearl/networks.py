@@ -115,10 +115,11 @@ class PosteriorEncoder(nn.Module):
         over the encoder calls ``forget`` or ``stepped`` after each step (the policies hook one to their
         optimisers).
         """
-        versions = (parameter_versions(self), getattr(source, "_version", 0))
+        source_version = getattr(source, "_version", 0)
         before = self._before_step
-        if not graph and before is not None and before[0] is source and before[1] == versions[1]:
+        if not graph and before is not None and before[0] is source and before[1] == source_version:
             return before[2]
+        versions = (parameter_versions(self), source_version)
         kept = self._kept
         if kept is not None and kept[0] is source and kept[1] == versions and (not graph or kept[2]):
             if graph:
