@@ -45,6 +45,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples, RolloutBu
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from torch import nn
 
+from metazoo.gru import HAND_BACKWARD_STEPS, unroll
 from metazoo.history import transition_rows
 from metazoo.interfaces import EnvSpec
 from metazoo.sequences import WindowLayout, WindowObservation, WindowSACPolicy, parameter_versions
@@ -381,13 +382,20 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         request reuses the first unroll, exactly (the same inputs, and the same weights: their version
         counters, and ``forget`` after every step of the actor's optimiser, which ``CarrySACPolicy`` hooks,
         because fused Adam leaves the counters alone). Every other request unrolls.
+        An unroll that will be backpropagated through and has at least ``HAND_BACKWARD_STEPS`` steps runs
+        through ``metazoo.gru.unroll`` (the same numbers up to float rounding, a cheaper backward); any other
+        through ``nn.GRU``.
         """
         versions = parameter_versions(self)
         kept, self._kept = self._kept, None
         if (kept is not None and p.next_step and not torch.is_grad_enabled() and kept[0] == versions
                 and kept[1].shape == seq.shape and torch.equal(kept[1][..., :-1], seq[..., :-1])):
             return kept[2]
-        out, _ = self.gru(self.inputs(p.state, p.prev), p.hidden[:, self.slot][None].contiguous())
+        inputs, start = self.inputs(p.state, p.prev), p.hidden[:, self.slot]
+        if torch.is_grad_enabled() and seq.shape[1] >= HAND_BACKWARD_STEPS:
+            out = unroll(self.gru, inputs, start)
+        else:
+            out, _ = self.gru(inputs, start[None].contiguous())
         if not p.next_step:
             self._kept = (versions, seq.detach(), out.detach())
         return out

@@ -14,6 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from metazoo.gru import unroll
 from metazoo.interfaces import EnvSpec
 
 
@@ -38,68 +39,6 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
         layers += [nn.Linear(in_dim, h), nn.ReLU()]
         in_dim = h
     return nn.Sequential(*layers, nn.Linear(in_dim, out_dim))
-
-
-class GRUUnroll(torch.autograd.Function):
-    """A one-layer GRU from the zero state over (B, T, I) inputs, with a hand-written backward pass.
-
-    The same equations as ``nn.GRU`` (r, z = sigmoid, n = tanh(W_in x + b_in + r (W_hn h + b_hn)),
-    h' = (1 - z) n + z h), so outputs and gradients equal autograd's through ``nn.GRU`` up to float rounding.
-    Autograd records every small op of each of the T steps; here each step of the backward pass is a dozen ops
-    on (B, 3H) tensors, and the weight gradients are two matmuls over all steps at once: several times faster
-    on a CPU for VariBAD's short batches of long trials.
-    """
-
-    @staticmethod
-    def forward(ctx, x: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor, b_ih: torch.Tensor,
-                b_hh: torch.Tensor) -> torch.Tensor:
-        size = w_hh.shape[1]
-        two = 2 * size
-        # b_hr and b_hz add to the input projection; only b_hn sits inside r * (W_hn h + b_hn)
-        inner = torch.cat([torch.zeros_like(b_hh[:two]), b_hh[two:]])
-        gi = F.linear(x.transpose(0, 1), w_ih, b_ih + b_hh - inner)  # (T, B, 3H): all steps in one matmul
-        gi_rz, gi_n, w_hh_t = gi[..., :two], gi[..., two:], w_hh.T
-        h = x.new_zeros(x.shape[0], size)
-        hs, rzs, ns, ghs = [h], [], [], []
-        for t in range(len(gi)):
-            gh = torch.addmm(inner, h, w_hh_t)
-            rz = torch.sigmoid(gi_rz[t] + gh[:, :two])
-            n = torch.tanh(torch.addcmul(gi_n[t], rz[:, :size], gh[:, two:]))
-            h = torch.lerp(n, h, rz[:, size:])  # (1 - z) n + z h
-            hs.append(h)
-            rzs.append(rz)
-            ns.append(n)
-            ghs.append(gh)
-        hidden = torch.stack(hs)  # (T + 1, B, H)
-        hn = torch.stack(ghs)[..., two:]
-        ctx.save_for_backward(x, w_ih, w_hh, hidden, torch.stack(rzs), torch.stack(ns), hn)
-        return hidden[1:].transpose(0, 1)
-
-    @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        x, w_ih, w_hh, hidden, rz, n, hn = ctx.saved_tensors
-        size = w_hh.shape[1]
-        grad = grad.transpose(0, 1)
-        r, z = rz[..., :size], rz[..., size:]
-        to_z = (hidden[:-1] - n) * z * (1 - z)  # dh -> pre-activation of z
-        to_n = (1 - z) * (1 - n * n)  # dh -> pre-activation of n
-        to_r = hn * r * (1 - r)  # pre-activation of n -> pre-activation of r
-        dh = torch.zeros_like(grad[0])
-        d_ghs, dns = [], []
-        for t in range(len(grad) - 1, -1, -1):
-            dh = dh + grad[t]
-            dn = dh * to_n[t]
-            d_gh = torch.cat([dn * to_r[t], dh * to_z[t], dn * r[t]], dim=1)
-            dh = torch.addmm(dh * z[t], d_gh, w_hh)
-            d_ghs.append(d_gh)
-            dns.append(dn)
-        d_gh = torch.stack(d_ghs[::-1])  # (T, B, 3H)
-        d_gi = torch.cat([d_gh[..., : 2 * size], torch.stack(dns[::-1])], dim=-1)
-        flat_gi, flat_gh = d_gi.reshape(-1, d_gi.shape[-1]), d_gh.reshape(-1, d_gh.shape[-1])
-        grad_x = (d_gi @ w_ih).transpose(0, 1) if ctx.needs_input_grad[0] else None
-        grad_w_ih = flat_gi.T @ x.transpose(0, 1).reshape(-1, x.shape[-1])
-        grad_w_hh = flat_gh.T @ hidden[:-1].reshape(-1, size)
-        return grad_x, grad_w_ih, grad_w_hh, flat_gi.sum(0), flat_gh.sum(0)
 
 
 class TransitionGRU(nn.Module):
@@ -131,8 +70,7 @@ class TransitionGRU(nn.Module):
 
     def forward(self, rows: torch.Tensor) -> torch.Tensor:
         """Hidden states (B, T+1, hidden) after 0..T rows of ``rows`` (B, T, D), starting from zero."""
-        g = self.gru
-        out = GRUUnroll.apply(self.embed(rows), g.weight_ih_l0, g.weight_hh_l0, g.bias_ih_l0, g.bias_hh_l0)
+        out = unroll(self.gru, self.embed(rows))  # the hand-written backward: long unrolls, small batches
         return torch.cat([torch.zeros_like(out[:, :1]), out], dim=1)
 
     def step(self, rows: torch.Tensor, hidden: torch.Tensor) -> torch.Tensor:
