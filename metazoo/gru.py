@@ -18,9 +18,10 @@ import torch.nn.functional as F
 from torch import nn
 
 #: Unrolls of at least this many steps backpropagate through ``GRUUnroll`` in ``RecurrentFeatures``;
-#: shorter ones through ``nn.GRU``'s autograd, which is as fast there. Forward and backward of a 32-unit
-#: GRU, one process alternating the two (``benchmarks/measurements/gru-unroll.md``): 32 chunks x 8 steps
-#: about equal, 4 x 64 steps 1.7x faster by hand.
+#: shorter ones through ``nn.GRU``'s autograd. Forward and backward, one process alternating the two
+#: (``benchmarks/measurements/gru-unroll.md``): 4 chunks x 64 steps 1.8x faster by hand, 4 x 72 (128 units)
+#: 1.5x; 32 x 8 steps within the noise of each other. The cpu preset's 8-step chunks thus keep ``nn.GRU``,
+#: the code path their ledger runs were made with.
 HAND_BACKWARD_STEPS = 16
 
 
