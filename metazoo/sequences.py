@@ -138,15 +138,34 @@ class WindowReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("share_rows", False)
-        if "_transitions" not in state:  # pickled before rows were stored: build them once
-            self._transitions = self._rows(np.arange(self.buffer_size))
+        stored = state.get("_transitions")
+        if stored is None and "_transitions" not in state:  # pickled before rows were stored: build them once
+            stored = self._rows(np.arange(self.buffer_size))
+        if stored is not None and stored.ndim == 3:  # pickled before the zero row: add it
+            self._transitions = None
+            self.transitions[:] = stored
 
     @property
     def transitions(self) -> np.ndarray:
-        """The row ``[s, a, r, s']`` of every stored transition, (buffer_size, n_envs, row_dim)."""
+        """The row ``[s, a, r, s']`` of every stored transition, (buffer_size, n_envs, row_dim): a view of
+        ``_row_store``."""
+        return self._row_store()[:-1].reshape(self.buffer_size, self.n_envs, -1)
+
+    def _row_store(self) -> np.ndarray:
+        """The stored rows, flat ((buffer_size * n_envs + 1), row_dim) with position-major order; the one extra
+        last row stays zero, so that a gather can point masked entries at it instead of zeroing them after."""
         if self._transitions is None:
-            self._transitions = np.zeros((self.buffer_size, self.n_envs, self.layout.row_dim), dtype=np.float32)
+            self._transitions = np.zeros((self.buffer_size * self.n_envs + 1, self.layout.row_dim), dtype=np.float32)
         return self._transitions
+
+    def _gather(self, positions: np.ndarray, env: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        """The stored rows at (``positions``, ``env``), broadcast together, with zeros where ``valid`` is False;
+        one ``take`` of the flat store (several times cheaper than numpy's indexing by two index arrays)."""
+        store = self._row_store()
+        flat = positions * self.n_envs + env
+        if valid is not None:
+            flat = np.where(valid, flat, len(store) - 1)
+        return store.take(flat, axis=0)
 
     def _counts(self, flat: np.ndarray) -> np.ndarray:
         return flat.reshape(self.n_envs, -1)[:, -self.layout.length:].sum(axis=1).round().astype(np.int32)
@@ -218,8 +237,7 @@ class WindowReplayBuffer(ReplayBuffer):
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         counts = self._counts_at(batch_inds, env_indices)
         positions, masks = self._window_positions(np.stack([batch_inds - 1, batch_inds]), counts)
-        windows = self.transitions[positions, env_indices[:, None]]  # (2, B, H, D): one gather for s and s'
-        windows *= masks[..., None]
+        windows = self._gather(positions, env_indices[:, None], masks > 0)  # (2, B, H, D): one gather for s and s'
         states = np.stack([self.observations[batch_inds, env_indices], self.next_observations[batch_inds, env_indices]])
         both = np.concatenate([states, windows.reshape(*masks.shape[:2], -1), masks], axis=2)
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
@@ -235,7 +253,7 @@ class WindowReplayBuffer(ReplayBuffer):
         """Give the sampled observations the rows their windows were cut from (see ``SharedRows``)."""
         h = self.layout.length
         span = np.arange(h + 1)
-        rows = self.transitions[(batch_inds[:, None] + span - h) % self.buffer_size, env_indices[:, None]]
+        rows = self._gather((batch_inds[:, None] + span - h) % self.buffer_size, env_indices[:, None])
         last = np.array([[h - 1], [h]])
         masks = ((span >= last[:, :, None] + 1 - counts[:, :, None]) & (span <= last[:, :, None])).astype(np.float32)
         shared = SharedRows(self.to_torch(rows, copy=False), self.to_torch(masks, copy=False))

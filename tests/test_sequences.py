@@ -220,3 +220,29 @@ def test_window_replay_buffer_gathers_the_windows_that_the_per_window_rebuild_gi
             assert np.array_equal(rows[i][marks[i] > 0], window[i, : int(counts[i])])
     expected_states = buffer.observations[inds, env]
     assert np.array_equal(layout.split(samples.observations)[0].numpy(), expected_states)
+
+
+def test_window_replay_buffer_pickled_with_or_without_its_zero_row_samples_the_same_windows():
+    spec = EnvSpec(obs_dim=1, action_dim=1, action_kind="continuous", horizon=1000)
+    layout = WindowLayout.of(spec, 4)
+    box = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+    buffer = WindowReplayBuffer(20, layout.space(), box, "cpu", n_envs=2, layout=layout, share_rows=True)
+    for t in range(6):
+        now, after = np.array([t, t]), np.array([t + 1, t + 1])
+        buffer.add(_counting_obs(layout, now, np.minimum(now, 4)), _counting_obs(layout, after, np.minimum(after, 4)),
+                   np.zeros((2, 1)), np.array([float(t), -float(t)]), np.zeros(2), [{}, {}])
+    state = buffer.__getstate__()
+    older = dict(state, _transitions=buffer.transitions.copy())  # the layout of buffers saved by earlier versions
+    inds = np.arange(6)
+    np.random.seed(2)
+    expected = buffer._get_samples(inds)
+    for restored_state in (state, older):
+        restored = WindowReplayBuffer.__new__(WindowReplayBuffer)
+        restored.__setstate__(dict(restored_state))
+        np.random.seed(2)
+        got = restored._get_samples(inds)
+        assert np.array_equal(got.observations.numpy(), expected.observations.numpy())
+        assert np.array_equal(got.next_observations.numpy(), expected.next_observations.numpy())
+        assert np.array_equal(shared_rows(got.observations)[0].rows.numpy(),
+                              shared_rows(expected.observations)[0].rows.numpy())
+        assert not restored._row_store()[-1].any()
