@@ -138,10 +138,9 @@ class WindowReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("share_rows", False)
-        stored = state.get("_transitions")
-        if stored is None and "_transitions" not in state:  # pickled before rows were stored: build them once
-            stored = self._rows(np.arange(self.buffer_size))
-        if stored is not None and stored.ndim == 3:  # pickled before the zero row: add it
+        # Pickled before rows were stored (built here once), or before the store was flat with its zero row.
+        stored = state["_transitions"] if "_transitions" in state else self._rows(np.arange(self.buffer_size))
+        if stored is not None and stored.ndim == 3:
             self._transitions = None
             self.transitions[:] = stored
 
