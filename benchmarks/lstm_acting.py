@@ -22,11 +22,17 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ppo_input_probe import publish  # noqa: E402 - the sibling scripts' helpers
+from throughput import rotate  # noqa: E402
 
 #: EMERALD's phi at the Pendulum cpu preset: [s, a, r, s'] rows of 8 numbers, 32 units, H = 100.
 INPUT, HIDDEN, LENGTH = 8, 32, 100
@@ -75,11 +81,15 @@ def stream_side(lstm: nn.LSTM, length: int, *, cell: bool) -> Side:
     return play
 
 
-def timed(play: Side, rows: torch.Tensor) -> tuple[float, list[torch.Tensor]]:
-    """CPU microseconds per step of one trial, and the outputs."""
-    cpu = time.process_time()
-    outs = play(rows)
-    return (time.process_time() - cpu) / rows.shape[1] * 1e6, outs
+def timed(play: Side, rows: torch.Tensor) -> Callable[[], float]:
+    """A round of ``play``: CPU microseconds per step of one trial."""
+
+    def run() -> float:
+        cpu = time.process_time()
+        play(rows)
+        return (time.process_time() - cpu) / rows.shape[1] * 1e6
+
+    return run
 
 
 def measure(n_envs: int, rounds: int) -> list[tuple[str, float, float, bool]]:
@@ -89,19 +99,14 @@ def measure(n_envs: int, rounds: int) -> list[tuple[str, float, float, bool]]:
     rows = torch.randn(n_envs, 2 * LENGTH, INPUT)
     sides = {"window": window_side(lstm, LENGTH), "stream, nn.LSTM": stream_side(lstm, LENGTH, cell=False),
              "stream, lstm_cell": stream_side(lstm, LENGTH, cell=True)}
-    times: dict[str, list[float]] = {name: [] for name in sides}
     with torch.no_grad():
-        reference = sides["window"](rows)
         outputs = {name: play(rows) for name, play in sides.items()}  # also the warm-up
-        names = list(sides)
-        for r in range(rounds):
-            for name in names[r % len(names):] + names[:r % len(names)]:
-                times[name].append(timed(sides[name], rows)[0])
+        times = rotate({name: timed(play, rows) for name, play in sides.items()}, rounds)
     table = []
     for name, outs in outputs.items():
-        diff = max(float((a - b).abs().max()) for a, b in zip(outs, reference, strict=True))
-        equal = all(torch.equal(a, b) for a, b in zip(outs, reference, strict=True))
-        table.append((name, statistics.median(times[name]), diff, equal))
+        pairs = list(zip(outs, outputs["window"], strict=True))
+        diff = max(float((a - b).abs().max()) for a, b in pairs)
+        table.append((name, statistics.median(times[name]), diff, all(torch.equal(a, b) for a, b in pairs)))
     return table
 
 
@@ -121,11 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         base = table[0][1]
         lines += [f"| {n_envs} | {name} | {us:.0f} | {us / base:.2f} | {diff:.1e} | {'yes' if equal else 'no'} |"
                   for name, us, diff, equal in table]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    publish("\n".join(lines) + "\n", args.out)
     return 0
 
 

@@ -29,7 +29,7 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 
@@ -40,6 +40,8 @@ from metazoo.experiment import choose_action_kind, resolve
 from metazoo.progress import Progress
 from metazoo.rundir import versions
 from metazoo.train import Trainer
+
+T = TypeVar("T")
 
 #: The plain gymnasium env each family is compared with.
 RAW_ENVS = {"pendulum": "Pendulum-v1", "cartpole": "CartPole-v1",
@@ -68,6 +70,17 @@ def timed_chunk(learn: Callable[[int], None], count: Callable[[], int], steps: i
     before, cpu, wall = count(), time.process_time(), time.perf_counter()
     learn(steps)
     return count() - before, time.process_time() - cpu, time.perf_counter() - wall
+
+
+def rotate(sides: dict[str, Callable[[], T]], rounds: int) -> dict[str, list[T]]:
+    """What each side returns, per round, calling the sides in turn with the one that goes first rotating every
+    round (for comparisons of more than two sides in one process)."""
+    names = list(sides)
+    out: dict[str, list[T]] = {name: [] for name in names}
+    for r in range(rounds):
+        for name in names[r % len(names):] + names[: r % len(names)]:
+            out[name].append(sides[name]())
+    return out
 
 
 def alternate(sides: dict[str, tuple[Callable[[int], None], Callable[[], int]]], chunk_steps: int, chunks: int,

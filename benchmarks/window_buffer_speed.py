@@ -37,7 +37,7 @@ from metazoo.progress import Progress
 from metazoo.train import Trainer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from throughput import offline_phase, raw_sb3_model, timed_chunk  # noqa: E402 - the sibling script's learners
+from throughput import offline_phase, raw_sb3_model, rotate, timed_chunk  # noqa: E402 - the sibling script's learners
 
 
 def load_module(path: str) -> ModuleType:
@@ -68,16 +68,6 @@ def filled_buffer(module: ModuleType, share_rows: bool, length: int = 16, steps:
                    done, [{}])
         count = 0 if done[0] else min(count + 1, length)
     return buffer
-
-
-def rotate(sides: dict[str, Callable[[], tuple[float, float]]], rounds: int) -> dict[str, list[tuple[float, float]]]:
-    """Each side's (CPU, wall) measurement per round, the side that goes first rotating every round."""
-    names = list(sides)
-    out: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
-    for r in range(rounds):
-        for name in names[r % len(names):] + names[: r % len(names)]:
-            out[name].append(sides[name]())
-    return out
 
 
 def buffer_alone(other: ModuleType, rounds: int, calls: int = 2000, steps: int = 30000) -> None:
