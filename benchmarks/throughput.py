@@ -7,8 +7,9 @@ For each method x agent, one process holds two learners side by side: raw SB3 on
 pipeline (the Trainer's multi-task env, the method's observation wrapper, its callbacks and the
 agent's ``learn``). After a warm-up that is not measured (so SAC is past ``learning_starts`` and its
 updates run on both sides), they learn ``--chunk-steps`` env steps in turn, ``--chunks`` times each,
-the side that goes first swapping every round. Each round gives a ratio of steps per CPU-second and of
-steps per wall-second, metazoo over raw; the table reports the medians, so load from other processes
+the side that goes first swapping every round (``--versus`` adds a second metazoo learner with other
+settings as a third side of the same rounds, the order rotating). Each round gives a ratio of steps per
+CPU-second and of steps per wall-second, metazoo over raw; the table reports the medians, so load from other processes
 on a shared machine hits both sides alike. Both rates include the learner's gradient updates and, on
 metazoo's side, the method's own updates (VariBAD's VAE, ...). Methods with an offline model (``fit``,
 as EMERALD's ARM) also get their training throughput: transitions x epochs per second of ``fit`` on
@@ -84,23 +85,24 @@ def rotate(sides: dict[str, Callable[[], T]], rounds: int) -> dict[str, list[T]]
 
 
 def alternate(sides: dict[str, tuple[Callable[[int], None], Callable[[], int]]], chunk_steps: int, chunks: int,
-              warmup: int) -> dict[str, float]:
-    """Median metazoo / raw ratios of steps per CPU-second and per wall-second over alternating rounds."""
+              warmup: int) -> dict[str, dict[str, float]]:
+    """Per side: its median steps per CPU-second (``rate``), and the medians over the rounds of its ratios of steps
+    per CPU-second and per wall-second to the side named "raw" (``ratio_cpu``, ``ratio_wall``) and to the first
+    side (``first_cpu``). The sides learn ``chunk_steps`` in turn, the one that goes first rotating every round."""
     for learn, _ in sides.values():
         learn(warmup)
-    cpu_ratios, wall_ratios = [], []
-    rates: dict[str, list[float]] = {name: [] for name in sides}
-    for r in range(chunks):
-        order = list(sides) if r % 2 == 0 else list(reversed(sides))
-        measured = {name: timed_chunk(*sides[name], chunk_steps) for name in order}
-        per_cpu = {name: n / max(cpu, 1e-9) for name, (n, cpu, _) in measured.items()}
-        per_wall = {name: n / max(wall, 1e-9) for name, (n, _, wall) in measured.items()}
-        cpu_ratios.append(per_cpu["metazoo"] / per_cpu["raw"])
-        wall_ratios.append(per_wall["metazoo"] / per_wall["raw"])
-        for name in sides:
-            rates[name].append(per_cpu[name])
-    return {"metazoo": statistics.median(rates["metazoo"]), "raw": statistics.median(rates["raw"]),
-            "ratio_cpu": statistics.median(cpu_ratios), "ratio_wall": statistics.median(wall_ratios)}
+    rounds = rotate({name: (lambda side=side: timed_chunk(*side, chunk_steps)) for name, side in sides.items()},
+                    chunks)
+    per_cpu = {name: [n / max(cpu, 1e-9) for n, cpu, _ in got] for name, got in rounds.items()}
+    per_wall = {name: [n / max(wall, 1e-9) for n, _, wall in got] for name, got in rounds.items()}
+    first = next(iter(sides))
+
+    def ratio(rates: dict[str, list[float]], name: str, base: str) -> float:
+        return statistics.median(a / b for a, b in zip(rates[name], rates[base], strict=True))
+
+    return {name: {"rate": statistics.median(per_cpu[name]), "ratio_cpu": ratio(per_cpu, name, "raw"),
+                   "ratio_wall": ratio(per_wall, name, "raw"), "first_cpu": ratio(per_cpu, name, first)}
+            for name in sides}
 
 
 def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
@@ -125,25 +127,37 @@ def offline_phase(trainer: Trainer, offline_steps: int) -> dict[str, Any]:
 
 
 def measure(method: str, agent: str, family: str, chunk_steps: int, chunks: int, offline_steps: int,
-            overrides: list[str]) -> dict[str, Any]:
-    """One row: metazoo's and raw SB3's rates, alternated in this process, and ``method``'s offline phase."""
-    row: dict[str, Any] = {"method": method, "agent": agent}
-    exp = resolve(method=method, agent=agent, family=family, preset="cpu",
-                  overrides=["experiment.total_steps=100000000", *overrides_for(method, overrides)])
-    if family not in RAW_ENVS:
-        raise ValueError(f"no plain gymnasium env to compare {family!r} with; use one of {sorted(RAW_ENVS)}")
+            overrides: list[str], versus: list[str] = ()) -> list[dict[str, Any]]:
+    """One row: metazoo's and raw SB3's rates, alternated in this process, and ``method``'s offline phase; with
+    ``versus``, a second row for a second metazoo learner with those overrides on top, in the same rounds."""
+    learners = {"metazoo": overrides_for(method, overrides)}
+    if overrides_for(method, versus):
+        learners["versus"] = learners["metazoo"] + overrides_for(method, versus)
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer.start(exp, Path(tmp) / "run", Progress(enabled=False))
-        row.update(offline_phase(trainer, offline_steps))
-        trainer.agent = trainer._build_agent()
-        ours, callbacks = trainer.agent, trainer.method.callbacks()
+        rows, sides, exps = {}, {}, []
+        for name, chosen in learners.items():
+            exp = resolve(method=method, agent=agent, family=family, preset="cpu",
+                          overrides=["experiment.total_steps=100000000", *chosen])
+            exps.append(exp)
+            if family not in RAW_ENVS:
+                raise ValueError(f"no plain gymnasium env to compare {family!r} with; use one of {sorted(RAW_ENVS)}")
+            label = method if name == "metazoo" else f"{method} [{' '.join(overrides_for(method, versus))}]"
+            rows[name] = {"method": label, "agent": agent}
+            trainer = Trainer.start(exp, Path(tmp) / name, Progress(enabled=False))
+            rows[name].update(offline_phase(trainer, offline_steps))
+            trainer.agent = trainer._build_agent()
+            sides[name] = (lambda n, a=trainer.agent, c=trainer.method.callbacks(): a.learn(n, c),
+                           lambda a=trainer.agent: a.num_timesteps)
+        exp = exps[0]  # raw SB3 takes the first learner's agent settings
         raw = raw_sb3_model(exp, RAW_ENVS[family], exp.settings.seed)
-        warmup = int(getattr(exp.agent, "learning_starts", 0)) + chunk_steps
-        row.update(alternate({
-            "metazoo": (lambda n: ours.learn(n, callbacks), lambda: ours.num_timesteps),
-            "raw": (lambda n: raw.learn(n, reset_num_timesteps=False), lambda: raw.num_timesteps),
-        }, chunk_steps, chunks, warmup))
-    return row
+        sides["raw"] = (lambda n: raw.learn(n, reset_num_timesteps=False), lambda: raw.num_timesteps)
+        measured = alternate(sides, chunk_steps, chunks, int(getattr(exp.agent, "learning_starts", 0)) + chunk_steps)
+    for name, row in rows.items():
+        row.update(metazoo=measured[name]["rate"], raw=measured["raw"]["rate"],
+                   ratio_cpu=measured[name]["ratio_cpu"], ratio_wall=measured[name]["ratio_wall"])
+    if "versus" in rows:
+        rows["versus"]["status"] = f"ok; {measured['versus']['first_cpu']:.2f}x the row above, CPU"
+    return list(rows.values())
 
 
 def _num(value: float | None, digits: int = 0) -> str:
@@ -179,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="random-policy transitions a method's fit is timed on (default: 2000)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="[METHOD:]SECTION.KEY=VALUE",
                    help="override a setting, in every method or only in METHOD's rows (repeatable)")
+    p.add_argument("--versus", action="append", default=[], metavar="[METHOD:]SECTION.KEY=VALUE",
+                   help="also time a second metazoo learner with this override on top, as a third side of the same "
+                        "rounds: a second row, with its rate against the first (repeatable)")
     p.add_argument("--out", help="also write the Markdown table to this file")
     args = p.parse_args(argv)
     torch.set_num_threads(1)  # as metazoo's default experiment.torch_threads, on both sides
@@ -191,15 +208,16 @@ def main(argv: list[str] | None = None) -> int:
         for agent in agents:
             try:
                 choose_action_kind(family_cls, reg.get("agent", agent))
-                row = measure(method, agent, args.family, args.chunk_steps, args.chunks, args.offline_steps,
-                              args.overrides)
+                measured = measure(method, agent, args.family, args.chunk_steps, args.chunks, args.offline_steps,
+                                   args.overrides, args.versus)
             except Exception as exc:  # one method's failure is a row, not the end of the run
                 traceback.print_exc(file=sys.stderr)
-                row = {"method": method, "agent": agent,
-                       "status": f"failed: {type(exc).__name__}: {str(exc).splitlines()[0][:100] if str(exc) else ''}"}
-            rows.append(row)
-            # The row's own table line at once, so that a grid stopped half-way keeps what it measured.
-            print(f"[throughput] {table_row(row)}", file=sys.stderr, flush=True)
+                measured = [{"method": method, "agent": agent, "status":
+                             f"failed: {type(exc).__name__}: {str(exc).splitlines()[0][:100] if str(exc) else ''}"}]
+            rows.extend(measured)
+            # The rows' own table lines at once, so that a grid stopped half-way keeps what it measured.
+            for row in measured:
+                print(f"[throughput] {table_row(row)}", file=sys.stderr, flush=True)
     v = versions()
     header = (f"Throughput on {args.family}, {args.chunks} alternating rounds of {args.chunk_steps} env steps "
               f"(`{' '.join(['python', 'benchmarks/throughput.py', *(argv or sys.argv[1:])])}`); "

@@ -26,7 +26,7 @@ from metazoo.config import (
     validate_section,
 )
 from metazoo.errors import ConfigError, IncompatibleError
-from metazoo.interfaces import ActionKind, Agent, Method, TaskSampler, TaskSets
+from metazoo.interfaces import ActionKind, Agent, AgentInfo, Method, TaskSampler, TaskSets
 
 
 def config_roots() -> list[Path]:
@@ -160,12 +160,14 @@ def resolve(
     data["experiment"] = deep_merge(data.get("experiment") or {}, chosen)
     files = sources + ([str(config_file)] if config_file else [])
     settings = validate_section("experiment", ExperimentSettings, data.get("experiment"), files)
+    method_config = validate_section("method", method_cls.config_model, data.get("method"), files)
+    method_cls.check_agent(method_config, AgentInfo.of(agent_cls))
     return Experiment(
         settings=settings,  # type: ignore[arg-type]
         method_cls=method_cls,
         agent_cls=agent_cls,
         family_cls=family_cls,
-        method=validate_section("method", method_cls.config_model, data.get("method"), files),  # type: ignore[arg-type]
+        method=method_config,  # type: ignore[arg-type]
         agent=validate_section("agent", agent_cls.config_model, data.get("agent"), files),  # type: ignore[arg-type]
         family=validate_section("family", family_cls.config_model, data.get("family"), files),  # type: ignore[arg-type]
         sources=files,

@@ -340,6 +340,7 @@ class Method(Component):
 
     Protocol::
 
+        Method.check_agent(config, agent_info)         # when the experiment is resolved: refuse unusable pairings
         Method.check_tasks(sets)                       # before a run exists: refuse unusable task sets
         method = Method(config, spec=spec, seed=0)
         used = method.pretrain(ctx)                    # offline transitions consumed (0 if none)
@@ -357,6 +358,11 @@ class Method(Component):
         self.config = config
         self.spec = spec
         self.seed = seed
+
+    @classmethod
+    def check_agent(cls, config: ComponentConfig, agent: AgentInfo) -> None:
+        """Raise a ConfigError if this method, so configured, cannot train ``agent``; called when an experiment
+        is resolved, before anything is written."""
 
     @classmethod
     def check_tasks(cls, sets: TaskSets) -> None:

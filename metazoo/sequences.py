@@ -233,7 +233,10 @@ class WindowReplayBuffer(ReplayBuffer):
                          np.minimum(self.next_window_count[batch_inds, env_indices], older + 1)])
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        return self._samples_at(batch_inds, np.random.randint(0, high=self.n_envs, size=(len(batch_inds),)))
+
+    def _samples_at(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> ReplayBufferSamples:
+        """The stored transitions at (``batch_inds``, ``env_indices``), with their windows."""
         counts = self._counts_at(batch_inds, env_indices)
         positions, masks = self._window_positions(np.stack([batch_inds - 1, batch_inds]), counts)
         windows = self._gather(positions, env_indices[:, None], masks > 0)  # (2, B, H, D): one gather for s and s'

@@ -7,11 +7,14 @@ import pytest
 import torch
 from conftest import smoke_train
 from metazoo_agents.agent import PPOAgent, SACAgent
+from metazoo_pearl.buffer import task_contexts
 from metazoo_pearl.config import PearlConfig
 from metazoo_pearl.method import Pearl
 from metazoo_pearl.networks import PearlExtractor, PosteriorEncoder, kl_to_prior, observation_noise
 
 from metazoo.apps.testing import check_method, fake_spec, fake_vec_env, small_agent_config
+from metazoo.errors import ConfigError
+from metazoo.experiment import resolve
 from metazoo.interfaces import AgentInfo
 from metazoo.sequences import WindowLayout, shared_rows
 
@@ -277,3 +280,104 @@ def test_ppo_policy_and_value_function_share_one_encoder_pass_per_batch_until_th
     with torch.no_grad():
         again, _, _ = policy.evaluate_actions(obs, torch.zeros(4, 1))
     assert calls == [4, 4] and not torch.equal(again, values.detach())  # new weights, a new pass
+
+
+TASK = SMALL.model_copy(update={"context": "task", "context_groups": 4})
+
+
+def _trial_sac() -> SACAgent:
+    """A PEARL SAC agent with oyster's task contexts whose wrapped ring (32 positions x 2 envs) holds 50 vector
+    steps of 8-step trials."""
+    method = Pearl(TASK, spec=fake_spec())
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2), training=True)
+    config = small_agent_config(SACAgent, n_envs=2, learning_starts=10_000, buffer_size=64)
+    agent = SACAgent(config, venv, seed=0, **method.agent_kwargs(AgentInfo.of(SACAgent)))
+    agent.learn(100)
+    return agent
+
+
+def _stored_trials(buffer) -> np.ndarray:
+    """Each stored transition's trial, numbered from its states (the fake env's first coordinate is t / 8, so a
+    trial starts where it is 0), oldest to newest along each env; (positions, envs)."""
+    order = (buffer.pos + np.arange(buffer.buffer_size)) % buffer.buffer_size
+    ids = np.zeros((buffer.buffer_size, buffer.n_envs), dtype=np.int64)
+    for env in range(buffer.n_envs):
+        trial = env * 1000
+        for pos in order:
+            trial += int(buffer.observations[pos, env, 0] == 0.0 and pos != order[0])
+            ids[pos, env] = trial
+    return ids
+
+
+def test_task_contexts_come_from_the_stored_transitions_of_each_groups_trial():
+    buffer = _trial_sac().model.replay_buffer
+    assert buffer.full  # the ring has wrapped over its oldest trials
+    truth = _stored_trials(buffer)
+    flat_rows = buffer.transitions.reshape(-1, buffer.transitions.shape[-1])
+    flat_truth = truth.reshape(-1)
+    np.random.seed(0)
+    for _ in range(20):
+        batch = buffer.sample(16)
+        contexts = task_contexts(batch.observations)
+        assert contexts is task_contexts(batch.next_observations)
+        assert contexts.rows.shape == (4, SMALL.context_size, buffer.layout.row_dim)
+        group = contexts.group.numpy()
+        actions = batch.actions.numpy().reshape(-1)
+        for g in range(4):
+            # every sample of the group is a stored transition of the group's trial ...
+            trials = {int(flat_truth[np.flatnonzero(buffer.actions.reshape(-1) == a)[0]]) for a in actions[group == g]}
+            assert len(trials) == 1, trials
+            # ... and so is every row of its context
+            for row in contexts.rows[g].numpy():
+                at = np.flatnonzero((flat_rows == row).all(axis=1))
+                assert len(at) and {int(flat_truth[a]) for a in at} == trials
+        torch.testing.assert_close(contexts.kl_share.sum(), torch.tensor(4.0))
+
+
+def test_trial_by_trial_sampling_keeps_every_stored_transition_as_likely_as_uniform_sampling():
+    buffer = _trial_sac().model.replay_buffer
+    flat = buffer.actions.reshape(-1)
+    assert len(np.unique(flat)) == len(flat)  # each (random) action identifies its transition
+    counts = np.zeros(len(flat))
+    np.random.seed(1)
+    for _ in range(1000):
+        np.add.at(counts, np.searchsorted(np.sort(flat), buffer.sample(32).actions.numpy().reshape(-1)), 1)
+    expected = 1000 * 32 / len(flat)
+    assert np.abs(counts / expected - 1).max() < 0.25
+
+
+def test_one_posterior_per_trial_serves_s_and_s_prime_and_the_kl_is_summed_over_the_trials():
+    model = _trial_sac().model
+    np.random.seed(2)
+    batch = model.replay_buffer.sample(16)
+    contexts = task_contexts(batch.observations)
+    extractor = model.policy.critic.features_extractor
+    encoder = model.policy.context_encoder
+    with torch.no_grad():
+        per_trial = encoder(contexts.rows, contexts.mask)
+        for obs in (batch.observations, batch.next_observations):
+            _, mean, var = extractor.posterior(obs)
+            assert torch.equal(mean, per_trial[0][contexts.group]) and torch.equal(var, per_trial[1][contexts.group])
+        torch.testing.assert_close(extractor.kl(batch.observations, mean, var), kl_to_prior(*per_trial).sum())
+        _, window_mean, _ = extractor.posterior(batch.observations.clone())  # the trailing windows, as acted on
+    assert not torch.allclose(window_mean, mean)
+
+
+def test_a_sac_update_with_task_contexts_runs_the_encoder_once_over_the_contexts():
+    agent = _trial_sac()
+    passes: list[int] = []
+    agent.model.policy.context_encoder.net.register_forward_hook(
+        lambda module, inputs, out: passes.append(out.shape[:-1].numel()))
+    agent.model.train(gradient_steps=3, batch_size=16)
+    assert passes == [4 * SMALL.context_size] * 3
+
+
+def test_task_contexts_need_an_off_policy_agent():
+    with pytest.raises(ConfigError, match="method.context=task.*--agent sac"):
+        resolve(method="pearl", agent="ppo", family="pendulum", overrides=["method.context=task"])
+    sac = resolve(method="pearl", agent="sac", family="pendulum", overrides=["method.context=task"])
+    assert sac.method.context == "task"
+
+
+def test_method_contract_with_task_contexts():
+    check_method(Pearl, TASK, agent="sac", steps=48)

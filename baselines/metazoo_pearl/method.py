@@ -6,8 +6,10 @@ from typing import Any
 
 from stable_baselines3.common.vec_env import VecEnv
 
+from metazoo.errors import ConfigError
 from metazoo.interfaces import AgentInfo, EnvSpec, Method
 from metazoo.sequences import WindowLayout, WindowObservation, WindowReplayBuffer
+from metazoo_pearl.buffer import TrialReplayBuffer
 from metazoo_pearl.config import PearlConfig
 from metazoo_pearl.networks import PearlExtractor, PearlPPOPolicy, PearlSACPolicy
 
@@ -28,6 +30,12 @@ class Pearl(Method):
         super().__init__(config, spec=spec, seed=seed)
         self.layout = WindowLayout.of(spec, config.context_size)
 
+    @classmethod
+    def check_agent(cls, config: PearlConfig, agent: AgentInfo) -> None:  # type: ignore[override]
+        if config.context == "task" and agent.on_policy:
+            raise ConfigError(f"method.context=task samples contexts from a replay buffer, which {agent.name} does "
+                              "not have; use an off-policy agent (--agent sac) or method.context=trailing")
+
     def wrap_env(self, venv: VecEnv, *, training: bool) -> VecEnv:
         return WindowObservation(venv, self.spec, length=self.config.context_size, reset_on="trial")
 
@@ -46,6 +54,10 @@ class Pearl(Method):
         }
         if agent.on_policy:
             return {"policy_kwargs": policy_kwargs, "algo_kwargs": {"policy": PearlPPOPolicy}}
-        return {"policy_kwargs": policy_kwargs,
-                "algo_kwargs": {"policy": PearlSACPolicy, "replay_buffer_class": WindowReplayBuffer,
-                                "replay_buffer_kwargs": {"layout": self.layout, "share_rows": True}}}
+        if self.config.context == "task":
+            buffer: dict[str, Any] = {"replay_buffer_class": TrialReplayBuffer, "replay_buffer_kwargs": {
+                "layout": self.layout, "context_groups": self.config.context_groups}}
+        else:
+            buffer = {"replay_buffer_class": WindowReplayBuffer,
+                      "replay_buffer_kwargs": {"layout": self.layout, "share_rows": True}}
+        return {"policy_kwargs": policy_kwargs, "algo_kwargs": {"policy": PearlSACPolicy, **buffer}}

@@ -24,6 +24,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from metazoo.sequences import SharedRows, WindowLayout, WindowSACPolicy, parameter_versions, shared_rows
+from metazoo_pearl.buffer import task_contexts
 
 _LOW32 = 0xFFFFFFFF
 
@@ -219,9 +220,14 @@ class PearlExtractor(BaseFeaturesExtractor):
         """(state, mean, variance) of a batch of windowed observations, kept by the encoder for the policy's
         other networks (``PosteriorEncoder.kept``; ``graph``: whether the caller backpropagates through it,
         by default whenever grad is on); from the rows the batch shares with its partner (s or s') when the
-        replay buffer sampled it with them (``shared_rows``)."""
+        replay buffer sampled it with them (``shared_rows``); from each trial's context when the batch was
+        sampled trial by trial (``task_contexts``: one posterior per context, shared by s and s')."""
         graph = torch.is_grad_enabled() if graph is None else graph
         state, window, mask = self.layout.split(observations)
+        contexts = task_contexts(observations)
+        if contexts is not None:
+            mean, var = self.encoder.kept(contexts, lambda: self.encoder(contexts.rows, contexts.mask), graph=graph)
+            return state, mean[contexts.group], var[contexts.group]
         found = shared_rows(observations)
         if found is None:
             mean, var = self.encoder.kept(observations, lambda: self.encoder(window, mask), graph=graph)
@@ -244,8 +250,16 @@ class PearlExtractor(BaseFeaturesExtractor):
         with torch.set_grad_enabled(grad):
             features = torch.cat([state, mean + var.sqrt() * self.noise(observations, mean)], dim=1)
         if grad and self.kl_weight > 0:
-            features = _add_to_backward(features, self.kl_weight * kl_to_prior(mean, var).mean())
+            features = _add_to_backward(features, self.kl_weight * self.kl(observations, mean, var))
         return features
+
+    @staticmethod
+    def kl(observations: torch.Tensor, mean: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
+        """The KL term of a batch: the mean over its samples of KL(q(z|c) || N(0, I)), each with its own context;
+        for a batch sampled trial by trial, the sum over its contexts, as oyster sums it over its meta-batch."""
+        per_sample = kl_to_prior(mean, var)
+        contexts = task_contexts(observations)
+        return per_sample.mean() if contexts is None else (per_sample * contexts.kl_share).sum()
 
 
 class _SharedEncoderPolicy:
