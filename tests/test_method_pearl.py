@@ -381,3 +381,5 @@ def test_task_contexts_need_an_off_policy_agent():
 
 def test_method_contract_with_task_contexts():
     check_method(Pearl, TASK, agent="sac", steps=48)
+    with pytest.raises(ConfigError, match="method.context=task"):
+        check_method(Pearl, TASK, agent="ppo", steps=48)
