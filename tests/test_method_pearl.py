@@ -383,3 +383,25 @@ def test_method_contract_with_task_contexts():
     check_method(Pearl, TASK, agent="sac", steps=48)
     with pytest.raises(ConfigError, match="method.context=task"):
         check_method(Pearl, TASK, agent="ppo", steps=48)
+
+
+def test_the_trial_buffer_survives_a_checkpoint_and_keeps_its_trials(tmp_path):
+    agent = _trial_sac()
+    agent.model.save_replay_buffer(tmp_path / "buffer.pkl")  # what a checkpoint stores
+    saved = agent.model.replay_buffer
+    agent.model.load_replay_buffer(tmp_path / "buffer.pkl")
+    loaded = agent.model.replay_buffer
+    assert loaded is not saved and loaded.added == saved.added
+    for seed in (0, 1):
+        np.random.seed(seed)
+        a = saved.sample(16)
+        np.random.seed(seed)
+        b = loaded.sample(16)
+        assert torch.equal(a.actions, b.actions)
+        assert torch.equal(task_contexts(a.observations).rows, task_contexts(b.observations).rows)
+    agent.learn(40)  # the open trials go on where they were
+    starts = loaded.observations[:, :, 0] == 0.0
+    order = (loaded.pos + np.arange(32)) % 32
+    for env in range(2):
+        ids = loaded.trial_of[order, env]
+        assert np.array_equal(np.diff(ids) != 0, starts[order[1:], env])  # a new trial exactly where t is 0
