@@ -22,7 +22,8 @@ class PearlConfig(ComponentConfig):
         "trailing", description="The context SAC learns from: 'trailing', each sampled transition's own window, "
         "the last context_size transitions before it, as when acting; 'task', oyster's: batches drawn "
         "context_groups trials at a time, each trial's context_size transitions drawn at random from its stored "
-        "data, one posterior per trial. 'task' needs SAC (PPO learns from its rollout, as it acted).")
+        "data, one posterior per trial; faster, and level or worse in the ledger (docs/methods/pearl.md). 'task' "
+        "needs SAC (PPO learns from its rollout, as it acted).")
     context_groups: int = Field(16, gt=0, description="With context 'task': trials per SAC batch, each with its "
                                 "own context (oyster `meta_batch=16`).")
     kl_weight: float = Field(0.1, ge=0, description="Weight of KL(q(z|c) || N(0, I)) added to the critic "
