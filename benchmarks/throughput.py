@@ -9,8 +9,8 @@ agent's ``learn``). After a warm-up that is not measured (so SAC is past ``learn
 updates run on both sides), they learn ``--chunk-steps`` env steps in turn, ``--chunks`` times each,
 the side that goes first swapping every round (``--versus`` adds a second metazoo learner with other
 settings as a third side of the same rounds, the order rotating). Each round gives a ratio of steps per
-CPU-second and of steps per wall-second, metazoo over raw; the table reports the medians, so load from other processes
-on a shared machine hits both sides alike. Both rates include the learner's gradient updates and, on
+CPU-second and of steps per wall-second, metazoo over raw; the table reports the medians, so load from
+other processes on a shared machine hits both sides alike. Both rates include the learner's gradient updates and, on
 metazoo's side, the method's own updates (VariBAD's VAE, ...). Methods with an offline model (``fit``,
 as EMERALD's ARM) also get their training throughput: transitions x epochs per second of ``fit`` on
 ``--offline-steps`` random-policy transitions. A method that fails is a row with the error; the script
@@ -130,25 +130,25 @@ def measure(method: str, agent: str, family: str, chunk_steps: int, chunks: int,
             overrides: list[str], versus: list[str] = ()) -> list[dict[str, Any]]:
     """One row: metazoo's and raw SB3's rates, alternated in this process, and ``method``'s offline phase; with
     ``versus``, a second row for a second metazoo learner with those overrides on top, in the same rounds."""
-    learners = {"metazoo": overrides_for(method, overrides)}
-    if overrides_for(method, versus):
-        learners["versus"] = learners["metazoo"] + overrides_for(method, versus)
+    if family not in RAW_ENVS:
+        raise ValueError(f"no plain gymnasium env to compare {family!r} with; use one of {sorted(RAW_ENVS)}")
+    extra, chosen = overrides_for(method, versus), overrides_for(method, overrides)
+    learners = {"metazoo": (method, chosen)}
+    if extra:
+        learners["versus"] = (f"{method} [{' '.join(extra)}]", chosen + extra)
+    exps = {name: resolve(method=method, agent=agent, family=family, preset="cpu",
+                          overrides=["experiment.total_steps=100000000", *settings])
+            for name, (_, settings) in learners.items()}
     with tempfile.TemporaryDirectory() as tmp:
-        rows, sides, exps = {}, {}, []
-        for name, chosen in learners.items():
-            exp = resolve(method=method, agent=agent, family=family, preset="cpu",
-                          overrides=["experiment.total_steps=100000000", *chosen])
-            exps.append(exp)
-            if family not in RAW_ENVS:
-                raise ValueError(f"no plain gymnasium env to compare {family!r} with; use one of {sorted(RAW_ENVS)}")
-            label = method if name == "metazoo" else f"{method} [{' '.join(overrides_for(method, versus))}]"
+        rows, sides = {}, {}
+        for name, (label, _) in learners.items():
             rows[name] = {"method": label, "agent": agent}
-            trainer = Trainer.start(exp, Path(tmp) / name, Progress(enabled=False))
+            trainer = Trainer.start(exps[name], Path(tmp) / name, Progress(enabled=False))
             rows[name].update(offline_phase(trainer, offline_steps))
             trainer.agent = trainer._build_agent()
             sides[name] = (lambda n, a=trainer.agent, c=trainer.method.callbacks(): a.learn(n, c),
                            lambda a=trainer.agent: a.num_timesteps)
-        exp = exps[0]  # raw SB3 takes the first learner's agent settings
+        exp = exps["metazoo"]  # raw SB3 takes the first learner's agent settings
         raw = raw_sb3_model(exp, RAW_ENVS[family], exp.settings.seed)
         sides["raw"] = (lambda n: raw.learn(n, reset_num_timesteps=False), lambda: raw.num_timesteps)
         measured = alternate(sides, chunk_steps, chunks, int(getattr(exp.agent, "learning_starts", 0)) + chunk_steps)

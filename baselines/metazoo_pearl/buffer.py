@@ -72,13 +72,13 @@ class TrialReplayBuffer(WindowReplayBuffer):
         self.trial_first = np.zeros(0, dtype=np.int64)  # add count of each trial's first transition
         self.trial_last = np.zeros(0, dtype=np.int64)  # ... and of its latest one
         self.added = 0
-        self._open = np.full(self.n_envs, -1, dtype=np.int64)  # each env's current trial
+        self._open = np.zeros(self.n_envs, dtype=np.int64)  # each env's current trial
 
     def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
             infos: list[dict[str, Any]]) -> None:
         pos = self.pos
         super().add(obs, next_obs, action, reward, done, infos)
-        starts = np.flatnonzero((self.window_count[pos] == 0) | (self._open < 0))
+        starts = np.flatnonzero(self.window_count[pos] == 0)  # the first transition of a run starts a trial too
         if len(starts):
             self._open[starts] = len(self.trial_first) + np.arange(len(starts))
             self.trial_first = np.append(self.trial_first, np.full(len(starts), self.added))

@@ -609,8 +609,9 @@ def _check_agent_side(method_cls: type[Method], method: Method, agent_cls: type[
     for cls in agents:
         if method_cls.agents is not None and cls.name not in method_cls.agents:
             continue
-        method_cls.check_agent(method.config, AgentInfo.of(cls))  # a refused pairing raises its ConfigError here
-        extra = method.agent_kwargs(AgentInfo.of(cls))
+        info = AgentInfo.of(cls)
+        method_cls.check_agent(method.config, info)  # a refused pairing raises its ConfigError here
+        extra = method.agent_kwargs(info)
         if not isinstance(extra, dict) or set(extra) - allowed:
             _fail(c, method_cls, f"agent_kwargs() returned {extra!r}", f"return a dict with keys among {allowed}")
         callbacks = method.callbacks()
