@@ -1,0 +1,62 @@
+experiment:
+  method: emerald
+  agent: ppo
+  family: pendulum
+  preset: cpu
+  seed: 6
+  total_steps: 200000
+  eval_episodes: 10
+  eval_every: 50000
+  checkpoint_every: 25000
+  torch_threads: 1
+method:
+  latent_dim: 8
+  context_dim: 12
+  hidden_dim: 32
+  reward_hidden_dim: 8
+  psi_layers: 3
+  tau_layers: 3
+  history_length: 100
+  learning_rate: 0.001
+  weight_decay: 1.0e-05
+  transition_weight: 1.0
+  reward_weight: 1.0
+  beta: 0.01
+  c_d: 0.1
+  reconstruction_weight: 0.0
+  offline_steps: 5000
+  offline_tasks: 11
+  epochs: 30
+  batch_size: 256
+  max_minutes: 0.0
+  task_aware: true
+  train_encoder: true
+  regulariser: pairwise
+  context: task
+  context_groups: 8
+  phi_readout: last
+  context_input: transition
+  target: online
+  mix_tasks: true
+  policy_input: raw
+  episodes_per_trial: 1
+agent:
+  learning_rate: 0.001
+  gamma: 0.9
+  n_envs: 4
+  net_arch:
+  - 64
+  - 64
+  activation: tanh
+  adam_impl: fused
+  n_steps: 1024
+  batch_size: 64
+  n_epochs: 10
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  normalize_advantage: true
+family:
+  start: anywhere
