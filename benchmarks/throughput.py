@@ -10,8 +10,8 @@ updates run on both sides), they learn ``--chunk-steps`` env steps in turn, ``--
 the side that goes first swapping every round (``--versus`` adds a second metazoo learner with other
 settings as a third side of the same rounds, the order rotating). Each round gives a ratio of steps per
 CPU-second and of steps per wall-second, metazoo over raw; the table reports the medians, so load from
-other processes on a shared machine hits both sides alike. Both rates include the learner's gradient updates and, on
-metazoo's side, the method's own updates (VariBAD's VAE, ...). Methods with an offline model (``fit``,
+other processes on a shared machine hits both sides alike. Both rates include the learner's gradient
+updates and, on metazoo's side, the method's own updates (VariBAD's VAE, ...). Methods with an offline model (``fit``,
 as EMERALD's ARM) also get their training throughput: transitions x epochs per second of ``fit`` on
 ``--offline-steps`` random-policy transitions. A method that fails is a row with the error; the script
 goes on with the next one.
