@@ -67,37 +67,48 @@ def state_r2(x: np.ndarray, obs: np.ndarray) -> np.ndarray:
     return 1 - residual / np.maximum(((obs - obs.mean(0)) ** 2).sum(0), 1e-12)
 
 
+class MLPReadout:
+    """A two-layer ReLU MLP read-out of the state from x, fitted by Adam (inputs and targets standardised
+    on the rows it is fitted on)."""
+
+    def __init__(self, x: np.ndarray, obs: np.ndarray, *, seed: int, steps: int = 2000, hidden: int = 128) -> None:
+        self.x_mean, self.x_std = x.mean(0), x.std(0) + 1e-8
+        self.s_mean, self.s_std = obs.mean(0), obs.std(0) + 1e-8
+        inputs = torch.as_tensor((x - self.x_mean) / self.x_std, dtype=torch.float32)
+        targets = torch.as_tensor((obs - self.s_mean) / self.s_std, dtype=torch.float32)
+        generator = torch.Generator().manual_seed(seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.net = torch.nn.Sequential(
+                torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
+                torch.nn.ReLU(), torch.nn.Linear(hidden, obs.shape[1]))
+        optimiser = torch.optim.Adam(self.net.parameters(), lr=1e-3)
+        with torch.enable_grad():  # diagnose_arm runs under no_grad
+            for _ in range(steps):
+                batch = torch.randint(len(inputs), (min(256, len(inputs)),), generator=generator)
+                loss = (self.net(inputs[batch]) - targets[batch]).pow(2).mean()
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+
+    @torch.no_grad()
+    def r2(self, x: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """R^2 of each column of ``obs`` from this read-out of ``x``, against ``obs``'s own spread."""
+        pred = self.net(torch.as_tensor((x - self.x_mean) / self.x_std, dtype=torch.float32)).numpy()
+        pred = pred * self.s_std + self.s_mean
+        spread = ((obs - obs.mean(0)) ** 2).sum(0)
+        return 1 - ((pred - obs) ** 2).sum(0) / np.maximum(spread, 1e-12)
+
+
 def mlp_state_r2(x: np.ndarray, obs: np.ndarray, *, seed: int, steps: int = 2000, hidden: int = 128) -> np.ndarray:
     """Held-out R^2 of each column of ``obs`` from a two-layer ReLU MLP read-out of ``x``.
 
-    Fitted by Adam on a random half of the rows (inputs and targets standardised on that half), scored on
-    the other half, so a read-out that memorises scores below one that generalises.
+    Fitted on a random half of the rows, scored on the other half, so a read-out that memorises scores
+    below one that generalises.
     """
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(x))
+    order = np.random.default_rng(seed).permutation(len(x))
     fit, held = order[: len(x) // 2], order[len(x) // 2:]
-    x_mean, x_std = x[fit].mean(0), x[fit].std(0) + 1e-8
-    s_mean, s_std = obs[fit].mean(0), obs[fit].std(0) + 1e-8
-    inputs = torch.as_tensor((x - x_mean) / x_std, dtype=torch.float32)
-    targets = torch.as_tensor((obs - s_mean) / s_std, dtype=torch.float32)
-    generator = torch.Generator().manual_seed(seed)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
-                                  torch.nn.ReLU(), torch.nn.Linear(hidden, obs.shape[1]))
-    optimiser = torch.optim.Adam(net.parameters(), lr=1e-3)
-    fit_rows = torch.as_tensor(fit)
-    with torch.enable_grad():  # diagnose_arm runs under no_grad
-        for _ in range(steps):
-            batch = fit_rows[torch.randint(len(fit_rows), (min(256, len(fit_rows)),), generator=generator)]
-            loss = (net(inputs[batch]) - targets[batch]).pow(2).mean()
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-    with torch.no_grad():
-        residual = (net(inputs[held]) - targets[held]).pow(2).sum(0).numpy()
-    spread = ((targets[held] - targets[held].mean(0)) ** 2).sum(0).numpy()
-    return 1 - residual / np.maximum(spread, 1e-12)
+    return MLPReadout(x[fit], obs[fit], seed=seed, steps=steps, hidden=hidden).r2(x[held], obs[held])
 
 
 def task_snr(z: np.ndarray, task: np.ndarray) -> float:

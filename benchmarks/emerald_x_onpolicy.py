@@ -1,0 +1,184 @@
+"""Does EMERALD's x keep the state where policies go, or only where its random-policy ARM data lies?
+
+    python benchmarks/emerald_x_onpolicy.py --pair EMERALD_RUN REFERENCE_RUN [--pair ...] [--samples 4000]
+
+EMERALD fits its ARM once, on random-policy data. On HalfCheetah a random policy barely moves the cheetah,
+while a policy that runs reaches speeds and joint velocities that data never shows. For each pair of runs
+(an EMERALD run and a run of another method on the same family, e.g. plain SAC of the same seed; both
+with checkpoints) this reads x on three sets of states:
+
+- ``random``: fresh random-policy transitions of 8 training tasks, as `metazoo_emerald.diagnose` draws
+  them, each with its own trailing window;
+- ``own``: the states the EMERALD run's own policy visits on its training tasks (one evaluation trial per
+  task, through metazoo's evaluation), with the x the policy saw;
+- ``reference``: the states the reference run's policy visits on the same tasks, with x computed by
+  EMERALD's observation wrapper along the way (its trailing window of that trajectory).
+
+For each set it prints the return of the rollouts, how far the states lie outside the random data (the
+share of states with a coordinate beyond the random data's range, and the median over states of the
+largest coordinate in units of the random data's std), the R^2 per coordinate of an MLP read-out of the
+state fitted on the random data (what transfers from where psi was fitted) and of one fitted on the
+set's even 100-step stretches and scored on its odd ones (what x keeps there at all), each against the scored
+states' own spread: the worst coordinate, the mean over coordinates and the worst joint velocity.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from metazoo_emerald.diagnose import MLPReadout, fresh_data
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from metazoo.errors import MetazooError
+from metazoo.evaluate import evaluate_distribution
+from metazoo.progress import Progress
+from metazoo.train import Trainer
+
+
+class LastObservation(VecEnvWrapper):
+    """Keeps the raw observation the env last returned, which the method's wrappers above it transform."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.last = np.empty(0)
+
+    def reset(self) -> np.ndarray:
+        self.last = self.venv.reset()
+        return self.last
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.last = obs
+        return obs, rewards, dones, infos
+
+
+class Recorder:
+    """An agent that records (x, raw state) at every step, then lets ``actor`` act on x or on the raw state."""
+
+    def __init__(self, actor: Any, *, on_raw: bool) -> None:
+        self.actor, self.on_raw = actor, on_raw
+        self.watch: LastObservation | None = None
+        self.x: list[np.ndarray] = []
+        self.states: list[np.ndarray] = []
+
+    def wrap(self, venv: VecEnv) -> VecEnv:
+        self.watch = LastObservation(venv)
+        return self.watch
+
+    def predict(self, obs: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, Any]:
+        assert self.watch is not None
+        self.x.append(np.array(obs))
+        self.states.append(np.array(self.watch.last))
+        return self.actor.predict(self.watch.last if self.on_raw else obs, **kwargs)
+
+
+class Rollouts(NamedTuple):
+    """x and raw states of a set of trajectories, each row's step in its trajectory, and their mean return."""
+
+    x: np.ndarray
+    states: np.ndarray
+    step: np.ndarray
+    mean_return: float
+
+
+def rollout(emerald: Trainer, actor: Any, *, on_raw: bool, seed: int) -> Rollouts:
+    """One evaluation trial per task of the first training distribution, acted by ``actor``."""
+    dist = emerald.sets["train"][0]
+    recorder = Recorder(actor, on_raw=on_raw)
+    result = evaluate_distribution(recorder, emerald.method, emerald.sampler, dist, action_kind=emerald.action_kind,
+                                   episodes=len(dist.tasks) * emerald.method.episodes_per_trial, seed=seed,
+                                   watch=recorder.wrap)
+    x, states = np.concatenate(recorder.x), np.concatenate(recorder.states)
+    step = np.repeat(np.arange(len(recorder.x)), len(recorder.x[0]))
+    return Rollouts(x.astype(np.float64), states.astype(np.float64), step, float(result["mean"]))
+
+
+def steps_within_task(task: np.ndarray) -> np.ndarray:
+    """Each row's rank among the rows of its task (its step in that task's trajectory)."""
+    step = np.empty(len(task), dtype=np.int64)
+    for t in np.unique(task):
+        rows = np.flatnonzero(task == t)
+        step[rows] = np.arange(len(rows))
+    return step
+
+
+def held_out_blocks(rollouts: Rollouts, *, seed: int, block: int = 100) -> np.ndarray:
+    """R^2 per coordinate of an MLP read-out fitted on the even ``block``-step stretches of every trajectory
+    and scored on the odd ones (against their own spread).
+
+    Split by stretches, not by rows: neighbouring steps are nearly the same state, so a row split lets the
+    read-out interpolate along the trajectories it was fitted on. Every task is on both sides, since x
+    depends on the task through z.
+    """
+    fit = rollouts.step // block % 2 == 0
+    readout = MLPReadout(rollouts.x[fit], rollouts.states[fit], seed=seed)
+    return readout.r2(rollouts.x[~fit], rollouts.states[~fit])
+
+
+def outside(states: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """Share of ``states`` with a coordinate outside ``reference``'s range; median largest |standardised|."""
+    low, high = reference.min(0), reference.max(0)
+    beyond = ((states < low) | (states > high)).any(1).mean()
+    scaled = np.abs((states - reference.mean(0)) / (reference.std(0) + 1e-8)).max(1)
+    return float(beyond), float(np.median(scaled))
+
+
+def trained(run: str) -> Trainer:
+    """The run in ``run`` at its latest checkpoint."""
+    trainer = Trainer.resume(run, Progress(enabled=False), lock=False)
+    if trainer.load_latest() is None:
+        raise MetazooError(f"{run} has no checkpoint to read a policy from; pass a run whose checkpoints/ "
+                           "folder is still there (committed runs keep only their results)")
+    return trainer
+
+
+def summary(r2: np.ndarray, joints: slice) -> str:
+    """The worst coordinate, the mean over coordinates and the worst of ``joints``."""
+    return f"worst {r2.min():6.2f} mean {r2.mean():5.2f} joint velocities >= {r2[joints].min():5.2f}"
+
+
+@torch.no_grad()
+def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, seed: int = 0) -> list[str]:
+    emerald, reference = trained(emerald_run), trained(reference_run)
+    arm = emerald.method.arm
+    data = fresh_data(emerald.sampler, emerald.sets["train"], emerald.spec, tasks=8, steps=samples, seed=seed)
+    batch = data.batch(np.arange(data.size), arm.config.history_length)
+    x_random = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
+    s_random = data.obs.astype(np.float64)
+    readout = MLPReadout(x_random, s_random, seed=seed)
+    sets = {"random": Rollouts(x_random, s_random, steps_within_task(data.task), float("nan")),
+            "own": rollout(emerald, emerald.agent, on_raw=False, seed=seed),
+            "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed)}
+    within = {name: held_out_blocks(r, seed=seed) for name, r in sets.items()}
+    lines = [f"{emerald_run} random    states {len(s_random)} | MLP R2 fitted on even 100-step stretches, scored on "
+             f"the odd ones {summary(within['random'], joints)}"]
+    for name, r in list(sets.items())[1:]:
+        beyond, scaled = outside(r.states, s_random)
+        lines.append(f"{emerald_run} {name:9s} return {r.mean_return:7.1f}, states {len(r.states)}, outside the "
+                     f"random data's range {beyond:5.1%}, median largest |std. coordinate| {scaled:4.1f} | MLP R2 "
+                     f"fitted on random data {summary(readout.r2(r.x, r.states), joints)} | fitted on this set's "
+                     f"even 100-step stretches, scored on its odd ones {summary(within[name], joints)}")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pair", nargs=2, action="append", required=True, metavar=("EMERALD_RUN", "REFERENCE_RUN"),
+                        help="an EMERALD run and a run whose policy's states to read x on (both with checkpoints)")
+    parser.add_argument("--samples", type=int, default=4000, help="random-policy transitions for the read-out")
+    parser.add_argument("--joints", type=int, nargs=2, default=(11, 17), metavar=("START", "STOP"),
+                        help="state coordinates reported on their own (default: HalfCheetah's joint velocities)")
+    args = parser.parse_args()
+    try:
+        for emerald_run, reference_run in args.pair:
+            for line in probe(emerald_run, reference_run, samples=args.samples, joints=slice(*args.joints)):
+                print(line, flush=True)
+    except MetazooError as error:
+        raise SystemExit(f"error: {error}") from None
+
+
+if __name__ == "__main__":
+    main()
