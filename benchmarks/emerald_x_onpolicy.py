@@ -9,17 +9,21 @@ with checkpoints) this reads x on three sets of states:
 
 - ``random``: fresh random-policy transitions of 8 training tasks, as `metazoo_emerald.diagnose` draws
   them, each with its own trailing window;
-- ``own``: the states the EMERALD run's own policy visits on its training tasks (one evaluation trial per
-  task, through metazoo's evaluation), with the x the policy saw;
+- ``own``: the states the EMERALD run's own policy visits on its training tasks, or with ``--regime`` on
+  another regime's first distribution (one evaluation trial per task, through metazoo's evaluation), with
+  the x the policy saw;
 - ``reference``: the states the reference run's policy visits on the same tasks, with x computed by
   EMERALD's observation wrapper along the way (its trailing window of that trajectory).
 
 For each set it prints the return of the rollouts, how far the states lie outside the random data (the
 share of states with a coordinate beyond the random data's range, and the median over states of the
-largest coordinate in units of the random data's std), the R^2 per coordinate of an MLP read-out of the
-state fitted on the random data (what transfers from where psi was fitted) and of one fitted on the
-set's even 100-step stretches and scored on its odd ones (what x keeps there at all), each against the scored
-states' own spread: the worst coordinate, the mean over coordinates and the worst joint velocity.
+largest coordinate in units of the random data's std), and the R^2 per coordinate of two MLP read-outs
+of the state from x, each against the scored states' own spread: one fitted on the random data (what
+transfers from where psi was fitted), one fitted on the set's even 100-step stretches and scored on its
+odd ones (what x keeps there at all). Each gives the worst coordinate, the mean over coordinates and the
+worst joint velocity. Beside them, a baseline: the same held-out read-out of the joint velocities from
+the state's positions alone. Along a stereotyped gait a velocity follows from where the joints are, so
+x's R^2 for the velocities there says little unless it is well above the positions' own.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch
-from metazoo_emerald.diagnose import MLPReadout, fresh_data
+from metazoo_emerald.diagnose import MLPReadout, fresh_data, mlp_state_r2
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.errors import MetazooError
@@ -84,9 +88,9 @@ class Rollouts(NamedTuple):
     mean_return: float
 
 
-def rollout(emerald: Trainer, actor: Any, *, on_raw: bool, seed: int) -> Rollouts:
-    """One evaluation trial per task of the first training distribution, acted by ``actor``."""
-    dist = emerald.sets["train"][0]
+def rollout(emerald: Trainer, actor: Any, *, on_raw: bool, seed: int, regime: str = "train") -> Rollouts:
+    """One evaluation trial per task of the first distribution of ``regime``, acted by ``actor``."""
+    dist = emerald.sets[regime][0]
     recorder = Recorder(actor, on_raw=on_raw)
     result = evaluate_distribution(recorder, emerald.method, emerald.sampler, dist, action_kind=emerald.action_kind,
                                    episodes=len(dist.tasks) * emerald.method.episodes_per_trial, seed=seed,
@@ -94,28 +98,6 @@ def rollout(emerald: Trainer, actor: Any, *, on_raw: bool, seed: int) -> Rollout
     x, states = np.concatenate(recorder.x), np.concatenate(recorder.states)
     step = np.repeat(np.arange(len(recorder.x)), len(recorder.x[0]))
     return Rollouts(x.astype(np.float64), states.astype(np.float64), step, float(result["mean"]))
-
-
-def steps_within_task(task: np.ndarray) -> np.ndarray:
-    """Each row's rank among the rows of its task (its step in that task's trajectory)."""
-    step = np.empty(len(task), dtype=np.int64)
-    for t in np.unique(task):
-        rows = np.flatnonzero(task == t)
-        step[rows] = np.arange(len(rows))
-    return step
-
-
-def held_out_blocks(rollouts: Rollouts, *, seed: int, block: int = 100) -> np.ndarray:
-    """R^2 per coordinate of an MLP read-out fitted on the even ``block``-step stretches of every trajectory
-    and scored on the odd ones (against their own spread).
-
-    Split by stretches, not by rows: neighbouring steps are nearly the same state, so a row split lets the
-    read-out interpolate along the trajectories it was fitted on. Every task is on both sides, since x
-    depends on the task through z.
-    """
-    fit = rollouts.step // block % 2 == 0
-    readout = MLPReadout(rollouts.x[fit], rollouts.states[fit], seed=seed)
-    return readout.r2(rollouts.x[~fit], rollouts.states[~fit])
 
 
 def outside(states: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
@@ -141,26 +123,34 @@ def summary(r2: np.ndarray, joints: slice) -> str:
 
 
 @torch.no_grad()
-def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, seed: int = 0) -> list[str]:
+def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, positions: slice,
+          regime: str = "train", seed: int = 0) -> list[str]:
     emerald, reference = trained(emerald_run), trained(reference_run)
+    if regime not in emerald.sets:
+        raise MetazooError(f"{emerald_run}'s family has no regime {regime!r}; choose one of {', '.join(emerald.sets)}")
     arm = emerald.method.arm
     data = fresh_data(emerald.sampler, emerald.sets["train"], emerald.spec, tasks=8, steps=samples, seed=seed)
     batch = data.batch(np.arange(data.size), arm.config.history_length)
     x_random = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
     s_random = data.obs.astype(np.float64)
     readout = MLPReadout(x_random, s_random, seed=seed)
-    sets = {"random": Rollouts(x_random, s_random, steps_within_task(data.task), float("nan")),
-            "own": rollout(emerald, emerald.agent, on_raw=False, seed=seed),
-            "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed)}
-    within = {name: held_out_blocks(r, seed=seed) for name, r in sets.items()}
-    lines = [f"{emerald_run} random    states {len(s_random)} | MLP R2 fitted on even 100-step stretches, scored on "
-             f"the odd ones {summary(within['random'], joints)}"]
-    for name, r in list(sets.items())[1:]:
-        beyond, scaled = outside(r.states, s_random)
-        lines.append(f"{emerald_run} {name:9s} return {r.mean_return:7.1f}, states {len(r.states)}, outside the "
-                     f"random data's range {beyond:5.1%}, median largest |std. coordinate| {scaled:4.1f} | MLP R2 "
-                     f"fitted on random data {summary(readout.r2(r.x, r.states), joints)} | fitted on this set's "
-                     f"even 100-step stretches, scored on its odd ones {summary(within[name], joints)}")
+    sets = {"random": Rollouts(x_random, s_random, np.arange(data.size) - data.start, float("nan")),
+            "own": rollout(emerald, emerald.agent, on_raw=False, seed=seed, regime=regime),
+            "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed, regime=regime)}
+    lines = []
+    for name, r in sets.items():
+        from_x = mlp_state_r2(r.x, r.states, r.step, seed=seed)
+        from_positions = mlp_state_r2(r.states[:, positions], r.states, r.step, seed=seed)[joints]
+        where = "train" if name == "random" else regime
+        line = f"{emerald_run} {name:9s} {where:9s} states {len(r.states)}"
+        if name != "random":
+            beyond, scaled = outside(r.states, s_random)
+            line += (f", return {r.mean_return:7.1f}, outside the random data's range {beyond:5.1%}, median largest "
+                     f"|std. coordinate| {scaled:4.1f} | MLP R2 fitted on random data "
+                     f"{summary(readout.r2(r.x, r.states), joints)}")
+        lines.append(f"{line} | fitted on even 100-step stretches, scored on the odd ones "
+                     f"{summary(from_x, joints)}; from the positions alone joint velocities "
+                     f">= {from_positions.min():5.2f} mean {from_positions.mean():4.2f}")
     return lines
 
 
@@ -171,10 +161,16 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4000, help="random-policy transitions for the read-out")
     parser.add_argument("--joints", type=int, nargs=2, default=(11, 17), metavar=("START", "STOP"),
                         help="state coordinates reported on their own (default: HalfCheetah's joint velocities)")
+    parser.add_argument("--positions", type=int, nargs=2, default=(0, 8), metavar=("START", "STOP"),
+                        help="state coordinates the joints are also read from alone, the baseline of a state "
+                        "set on which velocities follow from positions (default: HalfCheetah's positions)")
+    parser.add_argument("--regime", default="train", help="the regime whose first distribution the policies "
+                        "act on (default: train; the random data always comes from the training tasks)")
     args = parser.parse_args()
     try:
         for emerald_run, reference_run in args.pair:
-            for line in probe(emerald_run, reference_run, samples=args.samples, joints=slice(*args.joints)):
+            for line in probe(emerald_run, reference_run, samples=args.samples, joints=slice(*args.joints),
+                              positions=slice(*args.positions), regime=args.regime):
                 print(line, flush=True)
     except MetazooError as error:
         raise SystemExit(f"error: {error}") from None

@@ -117,10 +117,10 @@ def test_mlp_read_out_recovers_what_the_linear_one_misses_and_only_what_x_holds(
     state = rng.uniform(-3, 3, size=(1200, 2))
     x = np.c_[np.cos(state[:, 0]), np.sin(state[:, 0]), rng.normal(size=len(state))]  # s0 as an angle; no s1
     linear = state_r2(x, state)
-    mlp = mlp_state_r2(x, state, seed=0)
+    mlp = mlp_state_r2(x, state, np.arange(len(state)), seed=0)
     assert linear[0] < 0.8 < 0.95 < mlp[0]  # s0 is in x, but not as an affine function of it
     assert mlp[1] < 0.1 and linear[1] < 0.1  # s1 is not in x at all: the held-out half says so
-    assert mlp_state_r2(x, state, seed=0) == pytest.approx(mlp)  # the seed fixes the read-out
+    assert mlp_state_r2(x, state, np.arange(len(state)), seed=0) == pytest.approx(mlp)  # the seed fixes the read-out
 
 
 def test_verdict_names_the_read_out_it_judges_by():

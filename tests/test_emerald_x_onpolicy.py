@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import load_benchmark
+from metazoo_emerald.diagnose import MLPReadout, held_out_stretches, mlp_state_r2
 
 from metazoo.experiment import resolve
 from metazoo.progress import Progress
@@ -13,7 +14,6 @@ from metazoo.train import Trainer
 
 
 def test_held_out_stretches_do_not_credit_a_read_out_for_interpolating_along_trajectories():
-    probe = load_benchmark("emerald_x_onpolicy")
     rng = np.random.default_rng(0)
     trajectories, steps = 2, 600
     noise, walks = rng.normal(size=(steps, trajectories, 1)), np.zeros((steps, trajectories, 1))
@@ -22,14 +22,18 @@ def test_held_out_stretches_do_not_credit_a_read_out_for_interpolating_along_tra
     states = walks.reshape(-1, 1)
     step = np.repeat(np.arange(steps), trajectories)
     clock = np.c_[step / steps, np.tile(np.arange(trajectories), steps)]  # when and which walk: no state
-    rollouts = probe.Rollouts(clock, states, step, float("nan"))
     even = step % 2 == 0  # every other step of every walk
-    by_row = probe.MLPReadout(clock[even], states[even], seed=0).r2(clock[~even], states[~even])
-    by_stretch = probe.held_out_blocks(rollouts, seed=0)
+    by_row = MLPReadout(clock[even], states[even], seed=0).r2(clock[~even], states[~even])
     assert by_row[0] > 0.9  # neighbours on both sides: the clock looks like the state
-    assert by_stretch[0] < 0.5  # a stretch never seen: it does not
-    exact = probe.Rollouts(np.c_[states, clock], states, step, float("nan"))
-    assert probe.held_out_blocks(exact, seed=0)[0] > 0.9  # an x that holds the state passes either way
+    assert mlp_state_r2(clock, states, step, seed=0)[0] < 0.5  # stretches never seen: it does not
+    assert mlp_state_r2(np.c_[states, clock], states, step, seed=0)[0] > 0.9  # an x that holds the state passes
+
+
+def test_held_out_stretches_keep_both_sides_for_short_episodes():
+    long = held_out_stretches(np.tile(np.arange(1000), 3))
+    assert long[:100].all() and not long[100:200].any()
+    short = held_out_stretches(np.tile(np.arange(20), 30))  # point-goal's 20-step episodes
+    assert 0 < short.sum() < len(short)
 
 
 def test_outside_counts_states_beyond_the_reference_range():
@@ -39,7 +43,6 @@ def test_outside_counts_states_beyond_the_reference_range():
     share, median = probe.outside(states, reference)
     assert share == pytest.approx(0.5)
     assert median > 0.0
-    assert probe.steps_within_task(np.array([3, 1, 3, 3, 1])).tolist() == [0, 0, 1, 2, 1]
 
 
 @pytest.mark.filterwarnings("ignore")

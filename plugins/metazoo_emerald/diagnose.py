@@ -10,9 +10,9 @@ policy), on fresh random-policy data from the training tasks, every sample paire
 trailing window as at policy time (Algorithm 3):
 
 - ``R2(s | x)``: the share of each state coordinate a linear read-out of x recovers (1: nothing lost);
-  with ``--mlp``, also what a small MLP read-out recovers on the half of the data it was not fitted on
-  (the policy is an MLP: a coordinate that only this read-out recovers is still in x; one that neither
-  recovers is not);
+  with ``--mlp``, also what a small MLP read-out recovers on the data it was not fitted on (alternate
+  100-step stretches of each episode; the policy is an MLP: a coordinate that only this read-out
+  recovers is still in x; one that neither recovers is not);
 - ``x spread``: the mean squared distance between the x of two random samples (the regulariser's
   exp(-C_d d^2) reads this d^2; a spread far below the state's says x has collapsed);
 - ``x context noise``: how much of that spread a change of context alone makes, the mean squared
@@ -100,15 +100,28 @@ class MLPReadout:
         return 1 - ((pred - obs) ** 2).sum(0) / np.maximum(spread, 1e-12)
 
 
-def mlp_state_r2(x: np.ndarray, obs: np.ndarray, *, seed: int, steps: int = 2000, hidden: int = 128) -> np.ndarray:
+def held_out_stretches(step: np.ndarray, block: int = 100) -> np.ndarray:
+    """Which rows a read-out is fitted on (True) and which it is scored on: alternate stretches of ``block``
+    steps of every episode, ``step`` being each row's step in its episode.
+
+    Split by stretches, not by rows: neighbouring steps of a trajectory are nearly the same state, so a
+    row split lets a read-out interpolate along the trajectories it was fitted on. Every task and episode
+    is on both sides, since x depends on the task through z. Short episodes get shorter stretches (the
+    median step, about half an episode), so both sides keep rows.
+    """
+    block = max(1, min(block, int(np.median(step))))
+    return step // block % 2 == 0
+
+
+def mlp_state_r2(x: np.ndarray, obs: np.ndarray, step: np.ndarray, *, seed: int, steps: int = 2000,
+                 hidden: int = 128) -> np.ndarray:
     """Held-out R^2 of each column of ``obs`` from a two-layer ReLU MLP read-out of ``x``.
 
-    Fitted on a random half of the rows, scored on the other half, so a read-out that memorises scores
-    below one that generalises.
+    Fitted on the rows ``held_out_stretches(step)`` picks and scored on the others, so a read-out that
+    memorises or interpolates along trajectories scores below one that generalises.
     """
-    order = np.random.default_rng(seed).permutation(len(x))
-    fit, held = order[: len(x) // 2], order[len(x) // 2:]
-    return MLPReadout(x[fit], obs[fit], seed=seed, steps=steps, hidden=hidden).r2(x[held], obs[held])
+    fit = held_out_stretches(step)
+    return MLPReadout(x[fit], obs[fit], seed=seed, steps=steps, hidden=hidden).r2(x[~fit], obs[~fit])
 
 
 def task_snr(z: np.ndarray, task: np.ndarray) -> float:
@@ -266,7 +279,7 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
         "losses": shortcut_losses(arm, data, index, length=length, min_history=min_history, rng=rng),
     }
     if mlp:
-        report["r2_mlp"] = mlp_state_r2(x, data.obs, seed=seed).tolist()
+        report["r2_mlp"] = mlp_state_r2(x, data.obs, np.arange(data.size) - data.start, seed=seed).tolist()
     return report
 
 
