@@ -128,6 +128,11 @@ def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, 
     emerald, reference = trained(emerald_run), trained(reference_run)
     if regime not in emerald.sets:
         raise MetazooError(f"{emerald_run}'s family has no regime {regime!r}; choose one of {', '.join(emerald.sets)}")
+    width = emerald.spec.obs_dim
+    for flag, part in (("--joints", joints), ("--positions", positions)):
+        if not range(width)[part]:
+            raise MetazooError(f"{flag} {part.start} {part.stop} picks no coordinate of this family's {width}-d state; "
+                               f"pass START STOP within 0-{width}")
     arm = emerald.method.arm
     data = fresh_data(emerald.sampler, emerald.sets["train"], emerald.spec, tasks=8, steps=samples, seed=seed)
     batch = data.batch(np.arange(data.size), arm.config.history_length)
