@@ -23,7 +23,9 @@ transfers from where psi was fitted), one fitted on the set's even 100-step stre
 odd ones (what x keeps there at all). Each gives the worst coordinate, the mean over coordinates and the
 worst joint velocity. Beside them, a baseline: the same held-out read-out of the joint velocities from
 the state's positions alone. Along a stereotyped gait a velocity follows from where the joints are, so
-x's R^2 for the velocities there says little unless it is well above the positions' own.
+x's R^2 for the velocities there says little unless it is well above the positions' own. With
+``--regime`` other than train, each policy also plays the training tasks, and the line gives the novelty
+of its states on the regime against its training-task states (see ``novelty``), in s and in x.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 from metazoo_emerald.diagnose import MLPReadout, fresh_data, mlp_state_r2
+from scipy.spatial import cKDTree
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.errors import MetazooError
@@ -108,6 +111,25 @@ def outside(states: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
     return float(beyond), float(np.median(scaled))
 
 
+def novelty(train: np.ndarray, other: np.ndarray, *, seed: int, queries: int = 2000) -> float:
+    """How far ``other`` lies from ``train``, in units of ``train``'s own spacing.
+
+    The median distance from a point of ``other`` to its nearest point of ``train`` over the median distance
+    from a held-out point of ``train`` to it, both spaces standardised by ``train``'s per-coordinate std. 1:
+    ``other`` is as close as ``train`` is to itself. Computed in s and in x for the same states, it says
+    whether psi magnifies (x above s) or shrinks a shift of the state distribution.
+    """
+    rng = np.random.default_rng(seed)
+    mean, std = train.mean(0), train.std(0) + 1e-8
+    scaled, query = (train - mean) / std, (other - mean) / std
+    order = rng.permutation(len(scaled))
+    held, kept = order[:queries], order[queries:]
+    tree = cKDTree(scaled[kept])
+    own = tree.query(scaled[held], k=1)[0]
+    far = tree.query(query[rng.choice(len(query), size=min(queries, len(query)), replace=False)], k=1)[0]
+    return float(np.median(far) / np.median(own))
+
+
 def trained(run: str) -> Trainer:
     """The run in ``run`` at its latest checkpoint."""
     trainer = Trainer.resume(run, Progress(enabled=False), lock=False)
@@ -142,6 +164,10 @@ def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, 
     sets = {"random": Rollouts(x_random, s_random, np.arange(data.size) - data.start, float("nan")),
             "own": rollout(emerald, emerald.agent, on_raw=False, seed=seed, regime=regime),
             "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed, regime=regime)}
+    at_home = {}
+    if regime != "train":
+        at_home = {"own": rollout(emerald, emerald.agent, on_raw=False, seed=seed),
+                   "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed)}
     lines = []
     for name, r in sets.items():
         from_x = mlp_state_r2(r.x, r.states, r.step, seed=seed)
@@ -153,9 +179,13 @@ def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, 
             line += (f", return {r.mean_return:7.1f}, outside the random data's range {beyond:5.1%}, median largest "
                      f"|std. coordinate| {scaled:4.1f} | MLP R2 fitted on random data "
                      f"{summary(readout.r2(r.x, r.states), joints)}")
-        lines.append(f"{line} | fitted on even 100-step stretches, scored on the odd ones "
-                     f"{summary(from_x, joints)}; from the positions alone joint velocities "
-                     f">= {from_positions.min():5.2f} mean {from_positions.mean():4.2f}")
+        line += (f" | fitted on even 100-step stretches, scored on the odd ones {summary(from_x, joints)}; from the "
+                 f"positions alone joint velocities >= {from_positions.min():5.2f} mean {from_positions.mean():4.2f}")
+        if name in at_home:
+            home = at_home[name]
+            line += (f" | novelty against the same policy's training-task states: in s "
+                     f"{novelty(home.states, r.states, seed=seed):5.2f}, in x {novelty(home.x, r.x, seed=seed):5.2f}")
+        lines.append(line)
     return lines
 
 

@@ -67,3 +67,14 @@ def test_recorded_x_is_the_arm_encoding_of_the_state_recorded_with_it(tmp_path):
         with torch.no_grad():
             encoded = arm.psi(states, torch.zeros(len(states), arm.config.context_dim)).double().numpy()
         np.testing.assert_allclose(rollouts.x, encoded, atol=1e-5)  # z = 0: x is psi(s, 0) of the same step's s
+
+
+def test_novelty_is_one_for_the_same_distribution_and_grows_with_a_shift_whatever_the_units():
+    probe = load_benchmark("emerald_x_onpolicy")
+    rng = np.random.default_rng(0)
+    train, same = rng.normal(size=(6000, 3)), rng.normal(size=(3000, 3))
+    assert 0.8 < probe.novelty(train, same, seed=0) < 1.25
+    shifted = probe.novelty(train, same + 3.0, seed=0)
+    assert shifted > 3 * probe.novelty(train, same + 0.5, seed=0) > 3
+    scale = np.array([100.0, 0.01, 7.0])  # per-coordinate units do not change it
+    assert probe.novelty(train * scale, (same + 3.0) * scale, seed=0) == pytest.approx(shifted, rel=1e-6)
