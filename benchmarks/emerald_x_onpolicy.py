@@ -10,8 +10,8 @@ with checkpoints) this reads x on three sets of states:
 - ``random``: fresh random-policy transitions of 8 training tasks, as `metazoo_emerald.diagnose` draws
   them, each with its own trailing window;
 - ``own``: the states the EMERALD run's own policy visits on its training tasks, or with ``--regime`` on
-  another regime's first distribution (one evaluation trial per task, through metazoo's evaluation), with
-  the x the policy saw;
+  each distribution of another regime (one evaluation trial per task, through metazoo's evaluation, with
+  the evaluation seed 0 rather than the run's own), with the x the policy saw;
 - ``reference``: the states the reference run's policy visits on the same tasks, with x computed by
   EMERALD's observation wrapper along the way (its trailing window of that trajectory).
 
@@ -24,7 +24,7 @@ odd ones (what x keeps there at all). Each gives the worst coordinate, the mean 
 worst joint velocity. Beside them, a baseline: the same held-out read-out of the joint velocities from
 the state's positions alone. Along a stereotyped gait a velocity follows from where the joints are, so
 x's R^2 for the velocities there says little unless it is well above the positions' own. With
-``--regime`` other than train, each policy also plays the training tasks, and the line gives the novelty
+``--regime`` other than train, each policy also plays the training distribution, and the line gives the novelty
 of its states on the regime against its training-task states (see ``novelty``), in s and in x.
 """
 
@@ -41,6 +41,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from metazoo.errors import MetazooError
 from metazoo.evaluate import evaluate_distribution
+from metazoo.interfaces import TaskDistribution
 from metazoo.progress import Progress
 from metazoo.train import Trainer
 
@@ -91,9 +92,8 @@ class Rollouts(NamedTuple):
     mean_return: float
 
 
-def rollout(emerald: Trainer, actor: Any, *, on_raw: bool, seed: int, regime: str = "train") -> Rollouts:
-    """One evaluation trial per task of the first distribution of ``regime``, acted by ``actor``."""
-    dist = emerald.sets[regime][0]
+def rollout(emerald: Trainer, actor: Any, dist: TaskDistribution, *, on_raw: bool, seed: int) -> Rollouts:
+    """One evaluation trial per task of ``dist``, acted by ``actor``."""
     recorder = Recorder(actor, on_raw=on_raw)
     result = evaluate_distribution(recorder, emerald.method, emerald.sampler, dist, action_kind=emerald.action_kind,
                                    episodes=len(dist.tasks) * emerald.method.episodes_per_trial, seed=seed,
@@ -161,19 +161,19 @@ def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, 
     x_random = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
     s_random = data.obs.astype(np.float64)
     readout = MLPReadout(x_random, s_random, seed=seed)
-    sets = {"random": Rollouts(x_random, s_random, np.arange(data.size) - data.start, float("nan")),
-            "own": rollout(emerald, emerald.agent, on_raw=False, seed=seed, regime=regime),
-            "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed, regime=regime)}
+    actors = {"own": (emerald.agent, False), "reference": (reference.agent, True)}
+    sets = [("random", "train", Rollouts(x_random, s_random, np.arange(data.size) - data.start, float("nan")))]
+    sets += [(name, dist.name, rollout(emerald, actor, dist, on_raw=raw, seed=seed))
+             for dist in emerald.sets[regime] for name, (actor, raw) in actors.items()]
     at_home = {}
     if regime != "train":
-        at_home = {"own": rollout(emerald, emerald.agent, on_raw=False, seed=seed),
-                   "reference": rollout(emerald, reference.agent, on_raw=True, seed=seed)}
+        at_home = {name: rollout(emerald, actor, emerald.sets["train"][0], on_raw=raw, seed=seed)
+                   for name, (actor, raw) in actors.items()}
     lines = []
-    for name, r in sets.items():
+    for name, where, r in sets:
         from_x = mlp_state_r2(r.x, r.states, r.step, seed=seed)
         from_positions = mlp_state_r2(r.states[:, positions], r.states, r.step, seed=seed)[joints]
-        where = "train" if name == "random" else regime
-        line = f"{emerald_run} {name:9s} {where:9s} states {len(r.states)}"
+        line = f"{emerald_run} {name:9s} {where:16s} states {len(r.states)}"
         if name != "random":
             beyond, scaled = outside(r.states, s_random)
             line += (f", return {r.mean_return:7.1f}, outside the random data's range {beyond:5.1%}, median largest "
@@ -199,8 +199,8 @@ def main() -> None:
     parser.add_argument("--positions", type=int, nargs=2, default=(0, 8), metavar=("START", "STOP"),
                         help="state coordinates the joints are also read from alone, the baseline of a state "
                         "set on which velocities follow from positions (default: HalfCheetah's positions)")
-    parser.add_argument("--regime", default="train", help="the regime whose first distribution the policies "
-                        "act on (default: train; the random data always comes from the training tasks)")
+    parser.add_argument("--regime", default="train", help="the regime whose distributions the policies act on, one "
+                        "line each (default: train; the random data always comes from the training tasks)")
     args = parser.parse_args()
     try:
         for emerald_run, reference_run in args.pair:

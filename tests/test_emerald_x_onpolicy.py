@@ -60,8 +60,8 @@ def test_recorded_x_is_the_arm_encoding_of_the_state_recorded_with_it(tmp_path):
     reference.load_latest()
     arm = trainer.method.arm
     for actor, on_raw in ((trainer.agent, False), (reference.agent, True)):
-        rollouts = probe.rollout(trainer, actor, on_raw=on_raw, seed=0)
         dist = trainer.sets["train"][0]
+        rollouts = probe.rollout(trainer, actor, dist, on_raw=on_raw, seed=0)
         assert len(rollouts.states) == len(dist.tasks) * trainer.sampler.horizon
         states = torch.as_tensor(rollouts.states, dtype=torch.float32)
         with torch.no_grad():
