@@ -4,7 +4,7 @@
 
 EMERALD fits its ARM once, on random-policy data. On HalfCheetah a random policy barely moves the cheetah,
 while a policy that runs reaches speeds and joint velocities that data never shows. For each pair of runs
-(an EMERALD run and a run of another method on the same family, e.g. plain SAC of the same seed; both
+(an EMERALD run and a plain run, method none, on the same family, e.g. plain SAC of the same seed; both
 with checkpoints) this reads x on three sets of states:
 
 - ``random``: fresh random-policy transitions of 8 training tasks, as `metazoo_emerald.diagnose` draws
@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 from metazoo_emerald.diagnose import MLPReadout, fresh_data, mlp_state_r2
+from metazoo_emerald.method import Emerald
 from scipy.spatial import cKDTree
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
@@ -139,6 +140,16 @@ def trained(run: str) -> Trainer:
     return trainer
 
 
+def check_pair(emerald_run: str, emerald: Trainer, reference_run: str, reference: Trainer) -> None:
+    """Refuses a pair the probe cannot read: the first must be EMERALD, the second a plain run on its family."""
+    if not isinstance(emerald.method, Emerald):
+        raise MetazooError(f"{emerald_run} is not an EMERALD run; pass an EMERALD run first in each --pair")
+    method, family = reference.exp.settings.method, reference.exp.settings.family
+    if method != "none" or family != emerald.exp.settings.family:
+        raise MetazooError(f"{reference_run} is {method} on {family}; the reference acts on the raw state, so pass "
+                           f"a plain (method none) run on {emerald.exp.settings.family}")
+
+
 def summary(r2: np.ndarray, joints: slice) -> str:
     """The worst coordinate, the mean over coordinates and the worst of ``joints``."""
     return f"worst {r2.min():6.2f} mean {r2.mean():5.2f} joint velocities >= {r2[joints].min():5.2f}"
@@ -148,6 +159,7 @@ def summary(r2: np.ndarray, joints: slice) -> str:
 def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, positions: slice,
           regime: str = "train", seed: int = 0) -> list[str]:
     emerald, reference = trained(emerald_run), trained(reference_run)
+    check_pair(emerald_run, emerald, reference_run, reference)
     if regime not in emerald.sets:
         raise MetazooError(f"{emerald_run}'s family has no regime {regime!r}; choose one of {', '.join(emerald.sets)}")
     width = emerald.spec.obs_dim

@@ -8,6 +8,7 @@ import torch
 from conftest import load_benchmark
 from metazoo_emerald.diagnose import MLPReadout, held_out_stretches, mlp_state_r2
 
+from metazoo.errors import MetazooError
 from metazoo.experiment import resolve
 from metazoo.progress import Progress
 from metazoo.train import Trainer
@@ -58,6 +59,11 @@ def test_recorded_x_is_the_arm_encoding_of_the_state_recorded_with_it(tmp_path):
     trainer.load_latest()
     reference = Trainer.resume(tmp_path / "plain", Progress(enabled=False), lock=False)
     reference.load_latest()
+    probe.check_pair("emerald", trainer, "plain", reference)
+    with pytest.raises(MetazooError, match="not an EMERALD run"):
+        probe.check_pair("plain", reference, "plain", reference)
+    with pytest.raises(MetazooError, match="pass a plain"):
+        probe.check_pair("emerald", trainer, "emerald", trainer)
     arm = trainer.method.arm
     for actor, on_raw in ((trainer.agent, False), (reference.agent, True)):
         dist = trainer.sets["train"][0]
