@@ -150,55 +150,70 @@ def check_pair(emerald_run: str, emerald: Trainer, reference_run: str, reference
                            f"a plain (method none) run on {emerald.exp.settings.family}")
 
 
-def summary(r2: np.ndarray, joints: slice) -> str:
-    """The worst coordinate, the mean over coordinates and the worst of ``joints``."""
-    return f"worst {r2.min():6.2f} mean {r2.mean():5.2f} joint velocities >= {r2[joints].min():5.2f}"
-
-
-@torch.no_grad()
-def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, positions: slice,
-          regime: str = "train", seed: int = 0) -> list[str]:
-    emerald, reference = trained(emerald_run), trained(reference_run)
-    check_pair(emerald_run, emerald, reference_run, reference)
+def check_choices(emerald: Trainer, *, regime: str, joints: slice, positions: slice) -> None:
+    """Refuses a regime the family lacks and coordinate ranges outside its state."""
     if regime not in emerald.sets:
-        raise MetazooError(f"{emerald_run}'s family has no regime {regime!r}; choose one of {', '.join(emerald.sets)}")
+        raise MetazooError(f"the run's family has no regime {regime!r}; choose one of {', '.join(emerald.sets)}")
     width = emerald.spec.obs_dim
     for flag, part in (("--joints", joints), ("--positions", positions)):
         if not range(width)[part]:
             raise MetazooError(f"{flag} {part.start} {part.stop} picks no coordinate of this family's {width}-d state; "
                                f"pass START STOP within 0-{width}")
+
+
+def summary(r2: np.ndarray, joints: slice) -> str:
+    """The worst coordinate, the mean over coordinates and the worst of ``joints``."""
+    return f"worst {r2.min():6.2f} mean {r2.mean():5.2f} joint velocities >= {r2[joints].min():5.2f}"
+
+
+def random_rollouts(emerald: Trainer, *, samples: int, seed: int) -> Rollouts:
+    """Fresh random-policy data of 8 training tasks, each sample's x from its own trailing window."""
     arm = emerald.method.arm
     data = fresh_data(emerald.sampler, emerald.sets["train"], emerald.spec, tasks=8, steps=samples, seed=seed)
     batch = data.batch(np.arange(data.size), arm.config.history_length)
-    x_random = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
-    s_random = data.obs.astype(np.float64)
-    readout = MLPReadout(x_random, s_random, seed=seed)
+    x = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
+    return Rollouts(x, data.obs.astype(np.float64), np.arange(data.size) - data.start, float("nan"))
+
+
+def describe(r: Rollouts, random: Rollouts, readout: MLPReadout, home: Rollouts | None, *, joints: slice,
+             positions: slice, seed: int) -> str:
+    """The figures of one set of states (see the module docstring); ``home`` is None for the random data."""
+    line = f"states {len(r.states)}"
+    if r is not random:
+        beyond, scaled = outside(r.states, random.states)
+        line += (f", return {r.mean_return:7.1f}, outside the random data's range {beyond:5.1%}, median largest "
+                 f"|std. coordinate| {scaled:4.1f} | MLP R2 fitted on random data "
+                 f"{summary(readout.r2(r.x, r.states), joints)}")
+    from_x = mlp_state_r2(r.x, r.states, r.step, seed=seed)
+    from_positions = mlp_state_r2(r.states[:, positions], r.states, r.step, seed=seed)[joints]
+    line += (f" | fitted on even 100-step stretches, scored on the odd ones {summary(from_x, joints)}; from the "
+             f"positions alone joint velocities >= {from_positions.min():5.2f} mean {from_positions.mean():4.2f}")
+    if home is not None:
+        line += (f" | novelty against the same policy's training-task states: in s "
+                 f"{novelty(home.states, r.states, seed=seed):5.2f}, in x {novelty(home.x, r.x, seed=seed):5.2f}")
+    return line
+
+
+@torch.no_grad()
+def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, positions: slice,
+          regime: str = "train", seed: int = 0) -> list[str]:
+    """One line per set of states: the random data, then each policy on each distribution of ``regime``."""
+    emerald, reference = trained(emerald_run), trained(reference_run)
+    check_pair(emerald_run, emerald, reference_run, reference)
+    check_choices(emerald, regime=regime, joints=joints, positions=positions)
+    random = random_rollouts(emerald, samples=samples, seed=seed)
+    readout = MLPReadout(random.x, random.states, seed=seed)
     actors = {"own": (emerald.agent, False), "reference": (reference.agent, True)}
-    sets = [("random", "train", Rollouts(x_random, s_random, np.arange(data.size) - data.start, float("nan")))]
+    home = {}
+    if regime != "train":
+        home = {name: rollout(emerald, actor, emerald.sets["train"][0], on_raw=raw, seed=seed)
+                for name, (actor, raw) in actors.items()}
+    sets = [("random", "train", random)]
     sets += [(name, dist.name, rollout(emerald, actor, dist, on_raw=raw, seed=seed))
              for dist in emerald.sets[regime] for name, (actor, raw) in actors.items()]
-    at_home = {}
-    if regime != "train":
-        at_home = {name: rollout(emerald, actor, emerald.sets["train"][0], on_raw=raw, seed=seed)
-                   for name, (actor, raw) in actors.items()}
-    lines = []
-    for name, where, r in sets:
-        from_x = mlp_state_r2(r.x, r.states, r.step, seed=seed)
-        from_positions = mlp_state_r2(r.states[:, positions], r.states, r.step, seed=seed)[joints]
-        line = f"{emerald_run} {name:9s} {where:16s} states {len(r.states)}"
-        if name != "random":
-            beyond, scaled = outside(r.states, s_random)
-            line += (f", return {r.mean_return:7.1f}, outside the random data's range {beyond:5.1%}, median largest "
-                     f"|std. coordinate| {scaled:4.1f} | MLP R2 fitted on random data "
-                     f"{summary(readout.r2(r.x, r.states), joints)}")
-        line += (f" | fitted on even 100-step stretches, scored on the odd ones {summary(from_x, joints)}; from the "
-                 f"positions alone joint velocities >= {from_positions.min():5.2f} mean {from_positions.mean():4.2f}")
-        if name in at_home:
-            home = at_home[name]
-            line += (f" | novelty against the same policy's training-task states: in s "
-                     f"{novelty(home.states, r.states, seed=seed):5.2f}, in x {novelty(home.x, r.x, seed=seed):5.2f}")
-        lines.append(line)
-    return lines
+    return [f"{emerald_run} {name:9s} {where:16s} "
+            + describe(r, random, readout, home.get(name) if r is not random else None, joints=joints,
+                       positions=positions, seed=seed) for name, where, r in sets]
 
 
 def main() -> None:
