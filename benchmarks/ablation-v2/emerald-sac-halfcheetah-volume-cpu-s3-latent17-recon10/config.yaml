@@ -1,0 +1,63 @@
+experiment:
+  method: emerald
+  agent: sac
+  family: halfcheetah-volume
+  preset: cpu
+  seed: 3
+  total_steps: 150000
+  eval_episodes: 4
+  eval_every: 50000
+  checkpoint_every: 25000
+  torch_threads: 1
+method:
+  latent_dim: 17
+  context_dim: 4
+  hidden_dim: 128
+  reward_hidden_dim: 128
+  psi_layers: 3
+  tau_layers: 3
+  history_length: 100
+  learning_rate: 0.001
+  weight_decay: 1.0e-05
+  transition_weight: 1.0
+  reward_weight: 1.0
+  beta: 0.01
+  c_d: 0.1
+  reconstruction_weight: 10.0
+  offline_steps: 5000
+  offline_tasks: 5
+  epochs: 20
+  batch_size: 256
+  max_minutes: 0.0
+  task_aware: true
+  train_encoder: true
+  regulariser: pairwise
+  context: task
+  context_groups: 8
+  phi_readout: last
+  context_input: transition
+  target: detached
+  mix_tasks: true
+  policy_input: raw
+  episodes_per_trial: 1
+agent:
+  learning_rate: 0.0003
+  gamma: 0.99
+  n_envs: 1
+  net_arch:
+  - 64
+  - 64
+  activation: relu
+  adam_impl: fused
+  buffer_size: 150000
+  batch_size: 256
+  learning_starts: 1000
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  save_replay_buffer: true
+family:
+  ctrl_cost: 0.05
+  reset_noise: 0.1
+  horizon: 1000
