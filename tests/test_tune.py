@@ -10,6 +10,7 @@ import sys
 import time
 import uuid
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import optuna
@@ -226,9 +227,11 @@ def test_killed_worker_loses_no_completed_trial_and_the_study_finishes(tmp_path)
     spec = prepare(tiny_spec(tmp_path, overrides=[*TINY, "experiment.total_steps=128", "experiment.eval_every=1000"]))
     args = ["--method", "none", "--agent", "ppo", "--family", "cartpole", "--seeds", "1", "--out", str(tmp_path),
             "--heartbeat", "1", "--no-plots", "--quiet", *[a for o in spec.overrides for a in ("--set", o)]]
-    worker = subprocess.Popen([sys.executable, "-m", "metazoo.cli", "tune", *args],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    killed, done_before = _kill_mid_trial(worker, spec, min_done=2)
+    def start() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "metazoo.cli", "tune", *args],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    killed, done_before = _kill_mid_trial(start, spec, min_done=2)
     study = load(spec)
     assert study.trials[killed].state.name == "RUNNING"  # what a killed worker leaves behind
     time.sleep(3)  # a restart comes after the dead worker's heartbeat (1 s, grace 2 s) went stale
@@ -243,8 +246,26 @@ def test_killed_worker_loses_no_completed_trial_and_the_study_finishes(tmp_path)
     assert_each_cell_once(study, tmp_path, killed=trials[killed].params)
 
 
-def _kill_mid_trial(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> tuple[int, dict]:
-    """SIGKILL the worker while it trains a cell, once ``min_done`` trials are done."""
+def _kill_mid_trial(start: Callable[[], subprocess.Popen], spec: TuneSpec, min_done: int,
+                    attempts: int = 5) -> tuple[int, dict]:
+    """SIGKILL a worker while it trains a cell, once ``min_done`` trials are done; the killed trial's number and
+    the trials done before it, both read from the storage after the kill.
+
+    A cell can finish between the read that sees it running and the kill, so what the kill left behind is read
+    afterwards; if no cell was mid-trial, a new worker carries the study on and the kill is tried again.
+    """
+    for _ in range(attempts):
+        _kill_when_running(start(), spec, min_done)
+        trials = optuna.load_study(study_name=spec.study_name, storage=spec.storage).get_trials()
+        running = [t for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]
+        if running:
+            done = {t.number: (t.state.name, t.value) for t in trials if t.state.name in ("COMPLETE", "PRUNED")}
+            return running[0].number, done
+    pytest.fail(f"no kill in {attempts} landed inside a trial")
+
+
+def _kill_when_running(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> None:
+    """SIGKILL ``worker`` once ``min_done`` trials are done and one is running (or let it finish)."""
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and worker.poll() is None:
@@ -255,17 +276,15 @@ def _kill_mid_trial(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> 
                 trials = optuna.load_study(study_name=spec.study_name, storage=spec.storage).get_trials()
             except (KeyError, sqlalchemy.exc.SQLAlchemyError):  # not created yet, or being created
                 continue
-            done = {t.number: (t.state.name, t.value) for t in trials if t.state.name in ("COMPLETE", "PRUNED")}
+            done = [t for t in trials if t.state.name in ("COMPLETE", "PRUNED")]
             running = [t for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]
             if len(done) >= min_done and running:
                 os.kill(worker.pid, signal.SIGKILL)
-                worker.wait()
-                return running[0].number, done
+                break
     finally:
         if worker.poll() is None:
             worker.kill()
-            worker.wait()
-    pytest.fail("the worker never reached a trial to kill")
+        worker.wait()
 
 
 @pytest.mark.skipif(not os.environ.get("METAZOO_TEST_POSTGRES_URL"), reason="METAZOO_TEST_POSTGRES_URL not set")
