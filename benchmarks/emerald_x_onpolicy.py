@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch
-from metazoo_emerald.diagnose import MLPReadout, fresh_data, mlp_state_r2
+from metazoo_emerald.diagnose import MLPReadout, episode_steps, fresh_data, load_run, mlp_state_r2
 from metazoo_emerald.method import Emerald
 from scipy.spatial import cKDTree
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -43,7 +43,6 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from metazoo.errors import MetazooError
 from metazoo.evaluate import evaluate_distribution
 from metazoo.interfaces import TaskDistribution
-from metazoo.progress import Progress
 from metazoo.train import Trainer
 
 
@@ -131,15 +130,6 @@ def novelty(train: np.ndarray, other: np.ndarray, *, seed: int, queries: int = 2
     return float(np.median(far) / np.median(own))
 
 
-def trained(run: str) -> Trainer:
-    """The run in ``run`` at its latest checkpoint."""
-    trainer = Trainer.resume(run, Progress(enabled=False), lock=False)
-    if trainer.load_latest() is None:
-        raise MetazooError(f"{run} has no checkpoint to read a policy from; pass a run whose checkpoints/ "
-                           "folder is still there (committed runs keep only their results)")
-    return trainer
-
-
 def check_pair(emerald_run: str, emerald: Trainer, reference_run: str, reference: Trainer) -> None:
     """Refuses a pair the probe cannot read: the first must be EMERALD, the second a plain run on its family."""
     if not isinstance(emerald.method, Emerald):
@@ -171,8 +161,8 @@ def random_rollouts(emerald: Trainer, *, samples: int, seed: int) -> Rollouts:
     arm = emerald.method.arm
     data = fresh_data(emerald.sampler, emerald.sets["train"], emerald.spec, tasks=8, steps=samples, seed=seed)
     batch = data.batch(np.arange(data.size), arm.config.history_length)
-    x = arm.psi(batch["obs"], arm.task_embedding(batch["window"], batch["mask"])).double().numpy()
-    return Rollouts(x, data.obs.astype(np.float64), np.arange(data.size) - data.start, float("nan"))
+    x = arm.represent(batch["obs"], batch["window"], batch["mask"]).double().numpy()
+    return Rollouts(x, data.obs.astype(np.float64), episode_steps(data), float("nan"))
 
 
 def describe(r: Rollouts, random: Rollouts, readout: MLPReadout, home: Rollouts | None, *, joints: slice,
@@ -198,7 +188,7 @@ def describe(r: Rollouts, random: Rollouts, readout: MLPReadout, home: Rollouts 
 def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, positions: slice,
           regime: str = "train", seed: int = 0) -> list[str]:
     """One line per set of states: the random data, then each policy on each distribution of ``regime``."""
-    emerald, reference = trained(emerald_run), trained(reference_run)
+    emerald, reference = load_run(emerald_run, lock=False), load_run(reference_run, lock=False)
     check_pair(emerald_run, emerald, reference_run, reference)
     check_choices(emerald, regime=regime, joints=joints, positions=positions)
     random = random_rollouts(emerald, samples=samples, seed=seed)
@@ -212,8 +202,8 @@ def probe(emerald_run: str, reference_run: str, *, samples: int, joints: slice, 
     sets += [(name, dist.name, rollout(emerald, actor, dist, on_raw=raw, seed=seed))
              for dist in emerald.sets[regime] for name, (actor, raw) in actors.items()]
     return [f"{emerald_run} {name:9s} {where:16s} "
-            + describe(r, random, readout, home.get(name) if r is not random else None, joints=joints,
-                       positions=positions, seed=seed) for name, where, r in sets]
+            + describe(r, random, readout, home.get(name), joints=joints, positions=positions, seed=seed)
+            for name, where, r in sets]
 
 
 def main() -> None:

@@ -256,12 +256,17 @@ def _kill_mid_trial(start: Callable[[], subprocess.Popen], spec: TuneSpec, min_d
     """
     for _ in range(attempts):
         _kill_when_running(start(), spec, min_done)
-        trials = optuna.load_study(study_name=spec.study_name, storage=spec.storage).get_trials()
-        running = [t for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]
+        done, running = _done_and_running(optuna.load_study(study_name=spec.study_name,
+                                                            storage=spec.storage).get_trials())
         if running:
-            done = {t.number: (t.state.name, t.value) for t in trials if t.state.name in ("COMPLETE", "PRUNED")}
-            return running[0].number, done
+            return running[0], done
     pytest.fail(f"no kill in {attempts} landed inside a trial")
+
+
+def _done_and_running(trials: list) -> tuple[dict, list[int]]:
+    """The finished trials (number: (state, value)) and the numbers of those mid-cell (running, params drawn)."""
+    done = {t.number: (t.state.name, t.value) for t in trials if t.state.name in ("COMPLETE", "PRUNED")}
+    return done, [t.number for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]
 
 
 def _kill_when_running(worker: subprocess.Popen, spec: TuneSpec, min_done: int) -> None:
@@ -276,8 +281,7 @@ def _kill_when_running(worker: subprocess.Popen, spec: TuneSpec, min_done: int) 
                 trials = optuna.load_study(study_name=spec.study_name, storage=spec.storage).get_trials()
             except (KeyError, sqlalchemy.exc.SQLAlchemyError):  # not created yet, or being created
                 continue
-            done = [t for t in trials if t.state.name in ("COMPLETE", "PRUNED")]
-            running = [t for t in trials if t.state.name == "RUNNING" and len(t.params) == 2]
+            done, running = _done_and_running(trials)
             if len(done) >= min_done and running:
                 os.kill(worker.pid, signal.SIGKILL)
                 break

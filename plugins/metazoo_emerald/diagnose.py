@@ -279,7 +279,7 @@ def diagnose_arm(arm: ARM, data: TransitionDataset, *, min_history: int = 50, sa
         "losses": shortcut_losses(arm, data, index, length=length, min_history=min_history, rng=rng),
     }
     if mlp:
-        report["r2_mlp"] = mlp_state_r2(x, data.obs, np.arange(data.size) - data.start, seed=seed).tolist()
+        report["r2_mlp"] = mlp_state_r2(x, data.obs, episode_steps(data), seed=seed).tolist()
     return report
 
 
@@ -305,15 +305,28 @@ def verdict(report: dict[str, Any]) -> str:
     return "verdict: " + "; ".join(parts)
 
 
-def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: int,
-                 mlp: bool = False) -> dict[str, Any]:
-    """Load the latest checkpoint of the run at ``path`` and diagnose its ARM on fresh random-policy data."""
+def load_run(path: str, *, lock: bool = True) -> Any:
+    """The trainer of the run at ``path`` at its latest checkpoint (``lock=False`` for a reader that may open
+    one run twice)."""
     from metazoo.progress import Progress
     from metazoo.train import Trainer
 
-    trainer = Trainer.resume(path, Progress(enabled=False))
+    trainer = Trainer.resume(path, Progress(enabled=False), lock=lock)
     if not trainer.load_latest():
-        raise RunDirError(f"{path} has no checkpoint yet; diagnose a run after its first checkpoint")
+        raise RunDirError(f"{path} has no checkpoint yet; pass a run after its first checkpoint (committed runs "
+                          "keep only their results, not their checkpoints)")
+    return trainer
+
+
+def episode_steps(data: TransitionDataset) -> np.ndarray:
+    """Each transition's step in its episode (or trial)."""
+    return np.arange(data.size) - data.start
+
+
+def diagnose_run(path: str, *, tasks: int, steps: int, min_history: int, seed: int,
+                 mlp: bool = False) -> dict[str, Any]:
+    """Load the latest checkpoint of the run at ``path`` and diagnose its ARM on fresh random-policy data."""
+    trainer = load_run(path)
     data = fresh_data(trainer.sampler, trainer.sets["train"], trainer.spec, tasks=tasks, steps=steps, seed=seed)
     return {"run": path, **diagnose_arm(trainer.method.arm, data, min_history=min_history, seed=seed, mlp=mlp)}
 
