@@ -333,6 +333,8 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         self.slot = ACTOR_SLOT
         # The last current-step unroll: (parameter versions, its sequence, the GRU outputs), see ``_unroll``.
         self._kept: tuple[tuple[int, ...], torch.Tensor, torch.Tensor] | None = None
+        # The last acting step without gradients: (parameter versions, its observations, h_t), see ``step``.
+        self._kept_step: tuple[tuple[int, ...], torch.Tensor, torch.Tensor] | None = None
 
     @abstractmethod
     def inputs(self, state: torch.Tensor, prev: torch.Tensor) -> torch.Tensor:
@@ -346,6 +348,7 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         """Drop the kept unroll (the weights changed); any arguments are ignored, so that it serves as an
         optimiser's step hook."""
         self._kept = None
+        self._kept_step = None
 
     def cell(self, x: torch.Tensor, hidden: torch.Tensor) -> torch.Tensor:
         """One GRU step with the weights of ``self.gru`` (the same numbers as the unrolled GRU)."""
@@ -353,10 +356,25 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         return torch.gru_cell(x, hidden, g.weight_ih_l0, g.weight_hh_l0, g.bias_ih_l0, g.bias_hh_l0)
 
     def step(self, flat: torch.Tensor) -> torch.Tensor:
-        """h_t from a batch of ``CarryLayout`` observations: the slot's h_{t-1} (zero at a trial's start), x_t."""
+        """h_t from a batch of ``CarryLayout`` observations: the slot's h_{t-1} (zero at a trial's start), x_t.
+
+        Acting asks twice for each step: the policy's forward pass for the action (PPO: for the value too),
+        then ``carry`` for the state to write into the next observations. Without gradients, the second
+        request returns the first one's h_t, exactly, when the observations are equal and the weights have
+        not changed (their version counters, and ``forget`` after every optimiser step, which the carrying
+        policies hook because fused Adam leaves the counters alone).
+        """
+        grad = torch.is_grad_enabled()
+        versions = parameter_versions(self)
+        kept = self._kept_step
+        if (not grad and kept is not None and kept[0] == versions and kept[1].shape == flat.shape
+                and torch.equal(kept[1], flat)):
+            return kept[2]
         state, prev, first = self.layout.step(flat)
         hidden = self.layout.hidden_part(flat)[:, self.slot] * (~first).unsqueeze(1)
-        return self.cell(self.inputs(state, prev), hidden)
+        h = self.cell(self.inputs(state, prev), hidden)
+        self._kept_step = None if grad else (versions, flat.clone(), h)
+        return h
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         if observations.dim() == 3:
@@ -457,6 +475,7 @@ class CarrySACPolicy(_Carrier):
     def _build(self, lr_schedule: Any) -> None:
         super()._build(lr_schedule)  # type: ignore[misc]
         self.actor.optimizer.register_step_post_hook(self.actor.features_extractor.forget)
+        self.critic.optimizer.register_step_post_hook(self.critic.features_extractor.forget)
 
     def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
         return self.actor.features_extractor, self.critic.features_extractor
@@ -475,6 +494,8 @@ class CarryPPOPolicy(_Carrier):
         super().__init__(*args, **kwargs)
         if self.vf_features_extractor is not self.pi_features_extractor:
             self.vf_features_extractor.slot = CRITIC_SLOT
+        for extractor in {id(e): e for e in self.carry_extractors()}.values():
+            self.optimizer.register_step_post_hook(extractor.forget)  # type: ignore[attr-defined]
 
     def carry_extractors(self) -> tuple[RecurrentFeatures, RecurrentFeatures]:
         return self.pi_features_extractor, self.vf_features_extractor

@@ -153,6 +153,50 @@ def test_next_step_features_reuse_the_current_step_unroll_only_while_it_is_exact
     assert extractor.gru.weight_hh_l0.grad is not None and extractor.gru.weight_hh_l0.grad.abs().sum() > 0
 
 
+def _carry_reuse_checks(extractor, optimizer, obs: np.ndarray) -> None:
+    """``carry``'s request for an acting step returns the forward pass's h_t while exact, and recomputes after an
+    optimiser step (fused Adam: the weights change without their version counters)."""
+    with torch.no_grad():
+        first = extractor.step(torch.as_tensor(obs))
+        assert extractor.step(torch.as_tensor(obs.copy())) is first  # equal observations, same weights: kept
+        extractor.forget()
+        assert torch.equal(extractor.step(torch.as_tensor(obs)), first)  # and kept is what a fresh step gives
+        other = obs.copy()
+        other[:, extractor.layout.window.size:] += 1.0  # another carried state h_{t-1}
+        assert not torch.equal(extractor.step(torch.as_tensor(other)), first)  # other observations: a new step
+        extractor.step(torch.as_tensor(obs))
+    optimizer.zero_grad()
+    sum(param.pow(2).sum() for param in extractor.parameters()).backward()  # a step that never calls ``step``
+    optimizer.step()
+    with torch.no_grad():
+        after = extractor.step(torch.as_tensor(obs))
+        extractor.forget()
+        assert torch.equal(after, extractor.step(torch.as_tensor(obs))) and not torch.equal(after, first)
+
+
+@pytest.mark.parametrize(("method_cls", "config"), METHODS)
+def test_carry_reuses_the_acting_step_only_while_it_is_exact(method_cls, config):
+    from metazoo_agents.agent import PPOAgent
+
+    torch.manual_seed(4)
+    method = method_cls(config, spec=fake_spec())
+    sac = _sac(method, 3 * HORIZON)  # into the 2nd episode: the slots hold carried states
+    assert sac.config.adam_impl == "fused"
+    policy = sac.model.policy
+    obs = np.asarray(sac.model._last_obs, dtype=np.float32)
+    _carry_reuse_checks(policy.actor.features_extractor, policy.actor.optimizer, obs)
+    _carry_reuse_checks(policy.critic.features_extractor, policy.critic.optimizer, obs)
+
+    extra = method.agent_kwargs(AgentInfo.of(PPOAgent))
+    venv = method.wrap_env(fake_vec_env("continuous", n_envs=2, episodes_per_trial=TRIAL), training=True)
+    ppo = PPOAgent(small_agent_config(PPOAgent, n_envs=2, n_steps=24, batch_size=16, n_epochs=1), venv, seed=0,
+                   **extra)
+    ppo.learn(24, method.callbacks())
+    obs = np.asarray(ppo.model._last_obs, dtype=np.float32)
+    for extractor in (ppo.model.policy.pi_features_extractor, ppo.model.policy.vf_features_extractor):
+        _carry_reuse_checks(extractor, ppo.model.policy.optimizer, obs)
+
+
 def _synthetic_buffer(trials: list[int], size: int, chunk: int, burn_in: int) -> tuple[SequenceReplayBuffer,
                                                                                         np.ndarray]:
     """A one-env buffer fed trials of the given lengths; the state's first entry is the trial's number."""
