@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from metazoo.apps.report import Run, label, learning_curve, load_runs, welch_p
+from metazoo.apps.report import PLAIN_METHOD, Run, label, learning_curve, load_runs, welch_p
 
 
 class Reading(NamedTuple):
@@ -65,7 +65,9 @@ def table(runs: Sequence[Run], regimes: Sequence[str], low: float, high: float, 
     if not groups:
         raise SystemExit(f"error: no run has an evaluation with a training return in [{low:g}, {high:g}]; "
                          "widen --band")
-    ref = reference or next((name for name in groups if name.startswith("SAC") or name.startswith("PPO")), None)
+    plain = (name for name, readings in groups.items()
+             if readings[0].run.results["method"] == PLAIN_METHOD and not readings[0].run.variant)
+    ref = reference or next(plain, None)
     if ref is not None and ref not in groups:
         raise SystemExit(f"error: no reference row {ref!r} in the band; rows: {', '.join(groups)}")
     head = "| row | runs | train | " + " | ".join(regimes) + " | " + " | ".join(f"p {g}" for g in regimes) + " |"

@@ -364,17 +364,20 @@ class RecurrentFeatures(BaseFeaturesExtractor):
         not changed (their version counters, and ``forget`` after every optimiser step, which the carrying
         policies hook because fused Adam leaves the counters alone).
         """
-        grad = torch.is_grad_enabled()
-        versions = parameter_versions(self)
-        kept = self._kept_step
-        if (not grad and kept is not None and kept[0] == versions and kept[1].shape == flat.shape
-                and torch.equal(kept[1], flat)):
+        if torch.is_grad_enabled():
+            self._kept_step = None
+            return self._step(flat)
+        versions, kept = parameter_versions(self), self._kept_step
+        if kept is not None and kept[0] == versions and torch.equal(kept[1], flat):  # False for other shapes
             return kept[2]
+        h = self._step(flat)
+        self._kept_step = (versions, flat.clone(), h)
+        return h
+
+    def _step(self, flat: torch.Tensor) -> torch.Tensor:
         state, prev, first = self.layout.step(flat)
         hidden = self.layout.hidden_part(flat)[:, self.slot] * (~first).unsqueeze(1)
-        h = self.cell(self.inputs(state, prev), hidden)
-        self._kept_step = None if grad else (versions, flat.clone(), h)
-        return h
+        return self.cell(self.inputs(state, prev), hidden)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         if observations.dim() == 3:
